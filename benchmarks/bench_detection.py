@@ -37,6 +37,7 @@ from simulator.atmosphere import FT_TO_M, isa, tas_from_mach
 from simulator.elements import Freeplay
 from simulator.flutter import modal_eigs
 from telemetry_tools.modal_id import fit_ambient_mode, ssi_cov
+from telemetry_tools.lco_detector import LcoConfig
 from telemetry_tools.modal_tracker import ModalTrackerConfig
 from telemetry_tools.pipeline import Pipeline, PipelineConfig
 
@@ -61,16 +62,16 @@ def drop_blocks(blocks, fraction, seed):
 
 # -- 1. LCO-free set ------------------------------------------------------------------------
 
-def lco_free(hours: float) -> dict:
+def lco_free(hours: float, lco: LcoConfig, seed_base: int = 1000) -> dict:
     base = load_scenario("ht_clearance_lco_free")
     sigmas = (0.3, 0.6, 1.0, 1.5, 2.0)
     flown_s, alarms, n, t_run = 0.0, [], 0, 0.0
     while flown_s < hours * 3600:
-        sc = replace(base, seed=1000 + n, turbulence_sigma_mps=sigmas[n % len(sigmas)])
+        sc = replace(base, seed=seed_base + n, turbulence_sigma_mps=sigmas[n % len(sigmas)])
         sim = FlightSimulator(sc)
         blocks = sim.run()
         t0 = time.perf_counter()
-        events = Pipeline(sim.registry).run(blocks)
+        events = Pipeline(sim.registry, PipelineConfig(lco=lco)).run(blocks)
         t_run += time.perf_counter() - t0
         flown_s += (blocks[-1].end_ns - blocks[0].t0_ns) / 1e9
         alarms += [(n, e) for e in events if e.kind.value == "lco_onset"]
@@ -163,14 +164,14 @@ def characterise(blocks, interval, channel):
     return int(t[k]), float(f_local), bool(sustained), amp
 
 
-def score_lco(quick: bool) -> list[dict]:
+def score_lco(quick: bool, lco: LcoConfig) -> list[dict]:
     rows = []
     for label, sc in lco_flights(quick):
         sim = FlightSimulator(sc)
         blocks = sim.run()
         for dropout in (0.0, 0.02):
             run_blocks = drop_blocks(blocks, dropout, sc.seed) if dropout else blocks
-            events = Pipeline(sim.registry).run(run_blocks)
+            events = Pipeline(sim.registry, PipelineConfig(lco=lco)).run(run_blocks)
             onsets = [e for e in events if e.kind.value == "lco_onset"]
             for iv in split_by_test_point(sim.truth):
                 ch = max(iv["amplitude_g"], key=iv["amplitude_g"].get)
@@ -286,10 +287,17 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--hours", type=float, default=10.0)
     ap.add_argument("--quick", action="store_true", help="fewer LCO and modal flights")
+    ap.add_argument("--relaxed-cycles", type=int, default=LcoConfig().relaxed_cycles,
+                    help="LCO detector: cycles of the relaxed frequency test (trade-off study)")
+    ap.add_argument("--no-modal", action="store_true", help="skip part 3")
+    ap.add_argument("--only-free", action="store_true", help="part 1 only")
+    ap.add_argument("--seed-base", type=int, default=1000,
+                    help="first seed of the LCO-free flights (another value: a fresh set)")
     args = ap.parse_args(argv)
+    lco = LcoConfig(relaxed_cycles=args.relaxed_cycles)
     t_all = time.perf_counter()
 
-    fa = lco_free(args.hours)
+    fa = lco_free(args.hours, lco, args.seed_base)
     print(f"1. LCO-free: {fa['flights']} flights, {fa['hours']:.2f} h (scenario (a), turbulence "
           f"0.3-2.0 m/s, sweeps and raps): {len(fa['alarms'])} false LCO alarms = "
           f"{len(fa['alarms']) / fa['hours']:.3f} per flight hour (target 0); detectors ran at "
@@ -297,7 +305,10 @@ def main(argv=None) -> None:
     for n, e in fa["alarms"][:5]:
         print(f"     flight {n}: {e.message}")
 
-    rows = score_lco(args.quick)
+    if args.only_free:
+        print(f"total {time.perf_counter() - t_all:.0f} s")
+        return
+    rows = score_lco(args.quick, lco)
     real = [r for r in rows if not r.get("false_alarm")]
     big = [r for r in real if r["amplitude_g"] >= 0.05 and r["sustained"]]
     bursts = [r for r in real if not r["sustained"]]
@@ -335,6 +346,9 @@ def main(argv=None) -> None:
     fal = [r for r in rows if r.get("false_alarm")]
     print(f"   onsets outside every truth interval: {len(fal)}")
 
+    if args.no_modal:
+        print(f"total {time.perf_counter() - t_all:.0f} s")
+        return
     m = score_modal(2 if args.quick else 6)
     amb, dec, peer = m["ambient"], m["decay"], m["peer"]
     print("3. Modal (scenario (d), bending mode, truth = model eigenvalues):")

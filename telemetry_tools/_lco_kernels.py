@@ -129,7 +129,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
 
     ``par``: samples per background segment, k_sigma, abs_limit_g, min_amplitude_g,
     freq_tolerance, envelope_cv, end_cycles, end_fraction, growth_factor, period_tolerance,
-    min_cycles, gap_bridge (ns).
+    min_cycles, gap_bridge (ns), relaxed_cycles.
     The background is
     the rms of the quietest of the last segments (a minimum tracker: an oscillation that has
     been going on for a while does not raise its own bar). ONSET floats: frequency,
@@ -146,7 +146,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
     k_sigma, abs_limit, min_amp, tol, env_cv = par[1], par[2], par[3], par[4], par[5]
     end_cycles, end_fraction, growth_factor = int(par[6]), par[7], par[8]
     period_tol = par[9]
-    M = int(par[10])  # min_cycles; the cycle ring holds 2 M
+    M = int(par[10])  # min_cycles
+    M2 = int(par[12])  # relaxed_cycles (the cycle ring holds max(M, M2))
     bridge_ns = par[11]  # holes up to this long keep the run of cycles
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
@@ -263,10 +264,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
                                     nr += 1
                     elif cyc_n[tr] >= M:
                         # strict: the last M cycles, every period within tol; relaxed: the
-                        # last 2M cycles, every period within period_tol (a freeplay LCO
+                        # last M2 cycles, every period within period_tol (a freeplay LCO
                         # jitters under turbulence; narrow-band turbulence response rarely
                         # stays that steady for twice as long)
-                        for n_use, ptol in ((M, tol), (2 * M, period_tol)):
+                        for n_use, ptol in ((M, tol), (M2, period_tol)):
                             if cyc_n[tr] < n_use:
                                 continue
                             for k in range(n_use):

@@ -8,7 +8,7 @@ declared when, over the last ``min_cycles`` cycles,
 
 * the frequency is steady: that of the first half of the run within +-``freq_tolerance`` of
   that of the second half, and every period within +-``freq_tolerance`` of their median;
-  or, over ``2 min_cycles`` cycles, every period within +-``period_tolerance`` (a freeplay
+  or, over ``relaxed_cycles`` cycles, every period within +-``period_tolerance`` (a freeplay
   LCO's cycles jitter by a few per cent under turbulence and impacts; narrow-band
   turbulence response rarely stays that steady for twice as long),
 * the envelope is steady (coefficient of variation of the cycle peaks below
@@ -57,6 +57,7 @@ class LcoConfig:
     min_cycles: int = 8
     freq_tolerance: float = 0.02
     period_tolerance: float = 0.08
+    relaxed_cycles: int = 12
     envelope_cv: float = 0.12
     background_s: float = 20.0
     excitation_channel: str = "excitation_cmd_deg"
@@ -77,6 +78,9 @@ class LcoConfig:
             object.__setattr__(self, "channels", tuple(self.channels))
         if self.min_cycles < 3:
             raise ValueError(f"min_cycles={self.min_cycles} must be >= 3")
+        if self.relaxed_cycles < self.min_cycles:
+            raise ValueError(f"relaxed_cycles={self.relaxed_cycles} must be >= min_cycles="
+                             f"{self.min_cycles}")
 
     @classmethod
     def from_dict(cls, data) -> "LcoConfig":
@@ -111,13 +115,15 @@ class _GroupTracks:
         self.sos = np.ascontiguousarray(np.array(sos, dtype=float))
         self.band_lo = np.array([config.bands_hz[b][0] for _, b in self.tracks])
         self.band_hi = np.array([config.bands_hz[b][1] for _, b in self.tracks])
-        self.state = new_state(len(self.tracks), self.sos.shape[1], 2 * config.min_cycles,
+        self.state = new_state(len(self.tracks), self.sos.shape[1],
+                               max(config.min_cycles, config.relaxed_cycles),
                                max(1, int(round(config.background_s))))
         self.par = np.array([max(1, int(round(rate_hz))), config.k_sigma,
                              config.abs_limit_g, config.min_amplitude_g, config.freq_tolerance,
                              config.envelope_cv, config.end_cycles, config.end_fraction,
                              config.growth_factor, config.period_tolerance,
-                             config.min_cycles, config.gap_bridge_s * 1e9])
+                             config.min_cycles, config.gap_bridge_s * 1e9,
+                             config.relaxed_cycles])
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
 
