@@ -11,6 +11,8 @@ from numba import njit
 
 #: Samples before each sample whose range scales the spike test.
 RANGE_N = 64
+#: A flat top is saturation only on a signal that has spanned this many quanta.
+RAIL_SPAN = 64.0
 
 
 def new_state(n_channels: int) -> dict:
@@ -28,6 +30,7 @@ def new_state(n_channels: int) -> dict:
         "vmin": np.full(c, np.inf),
         "last": np.full(c, np.nan),
         "rail_run": np.zeros(c, np.int64),
+        "quantum": np.full(c, np.inf),          # smallest non-zero step seen (the LSB)
     }
 
 
@@ -47,11 +50,13 @@ def _ring_extrema(ring, j):
 @njit(cache=True)
 def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
              ring, head, finite_run, cur_max, cur_min, run_value, run_len,
-             vmax, vmin, last, rail_run):
+             vmax, vmin, last, rail_run, quantum):
     """Masks (invalid, spike, stuck, saturated), each samples x channels.
 
     ``checked[j]`` False: NaN check only. ``full_scale[j]`` NaN: saturation is a flat top at
-    the extremes seen so far, else ``|x| >= full_scale``. Causal: a sample is judged on the
+    the extremes seen so far (of a signal that has spanned at least ``RAIL_SPAN`` quanta: a
+    quantised sensor at rest toggling between two codes is not clipped), else
+    ``|x| >= full_scale``. Causal: a sample is judged on the
     samples before it (and the run it ends).
     """
     n, c = x.shape
@@ -88,11 +93,13 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     md = 0.5 * (a0 + a1 + a2 + a3 - max(max(a0, a1), max(a2, a3))
                                 - min(min(a0, a1), min(a2, a3)))
                     rng = cur_max[j] - cur_min[j]
-                    if abs(v - md) > spike_factor * rng + 1e-12 and not stuck:
+                    # a flat recent past (a stuck run just ended) gives no scale to judge by
+                    if rng > 0.0 and abs(v - md) > spike_factor * rng and not stuck:
                         m_spike[i, j] = True
                 # saturation
                 if np.isnan(fs):
-                    at_rail = finite and v == last[j] and (v >= vmax[j] or v <= vmin[j])
+                    at_rail = (finite and v == last[j] and (v >= vmax[j] or v <= vmin[j])
+                               and vmax[j] - vmin[j] >= RAIL_SPAN * quantum[j])
                     if at_rail:
                         rail_run[j] += 1
                     else:
@@ -102,6 +109,9 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     sat = finite and abs(v) >= fs * (1 - 1e-6)
                 m_sat[i, j] = sat and not stuck
                 if finite:
+                    step = abs(v - last[j])
+                    if 0.0 < step < quantum[j]:
+                        quantum[j] = step
                     if v > vmax[j]:
                         vmax[j] = v
                     if v < vmin[j]:

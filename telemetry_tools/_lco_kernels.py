@@ -51,7 +51,9 @@ def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int) 
         "lco_quiet": np.zeros(T, np.int64),
         "in_bad": np.zeros(T, np.bool_),        # inside a run of invalid samples
         "bad_t0": np.zeros(T, np.int64),        # its first sample
-        "skip": np.zeros(T, np.bool_),          # drop the next cycle (filter restarting)
+        "settle": np.zeros(T, np.int64),        # cycles starting before this: filter settling
+        "restart": np.ones(T, np.bool_),        # start the filter at the next good sample
+        "lco_gain": np.ones(T),                 # |H(f)| of the band-pass at the LCO frequency
     }
 
 
@@ -67,8 +69,30 @@ def _excited(exc, ring_ns, t0, t1):
 
 
 @njit(cache=True)
-def _reset(ri, rf, nr, cap, tr, t_ns, why, in_lco, lco_onset, lco_f, lco_peak, zi, has_prev,
-           has_up, cyc_n):
+def _gain(sos, tr, f, fs):
+    """|H(f)| of the cascaded biquads of track ``tr``."""
+    z1 = np.exp(-2j * np.pi * f / fs)
+    z2 = z1 * z1
+    h = 1.0 + 0.0j
+    for s in range(sos.shape[1]):
+        h *= (sos[tr, s, 0] + sos[tr, s, 1] * z1 + sos[tr, s, 2] * z2) / \
+            (sos[tr, s, 3] + sos[tr, s, 4] * z1 + sos[tr, s, 5] * z2)
+    return abs(h)
+
+
+@njit(cache=True)
+def _grow(ri, rf, nr):
+    """Room for more records (a whole flight in one block can hold many)."""
+    ri2 = np.zeros((2 * ri.shape[0], ri.shape[1]), np.int64)
+    rf2 = np.zeros((2 * rf.shape[0], rf.shape[1]))
+    ri2[:nr] = ri[:nr]
+    rf2[:nr] = rf[:nr]
+    return ri2, rf2
+
+
+@njit(cache=True)
+def _reset(ri, rf, nr, cap, tr, t_ns, why, in_lco, lco_onset, lco_f, lco_peak, restart,
+           has_prev, has_up, cyc_n):
     """Break the cycles of a track (gap, invalid samples); an LCO in progress ends there.
     The background is kept: it does not change because telemetry was lost."""
     if in_lco[tr] and nr < cap:
@@ -76,7 +100,7 @@ def _reset(ri, rf, nr, cap, tr, t_ns, why, in_lco, lco_onset, lco_f, lco_peak, z
         rf[nr, 0], rf[nr, 1] = lco_f[tr], lco_peak[tr]
         nr += 1
     in_lco[tr] = False
-    zi[tr, :, :] = 0.0
+    restart[tr] = True
     has_prev[tr] = False
     has_up[tr] = False
     cyc_n[tr] = 0
@@ -85,14 +109,15 @@ def _reset(ri, rf, nr, cap, tr, t_ns, why, in_lco, lco_onset, lco_f, lco_peak, z
 
 @njit(cache=True)
 def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_divergent,
-             background, k_sigma, abs_limit, min_amp, env_cv):
-    """(ok, frequency, amplitude, background, sigma_f, sigma_a, divergent) of a run of
-    cycles (oldest first)."""
+             background, k_sigma, abs_limit, min_amp, env_cv, sos, tr, fs):
+    """(ok, frequency, amplitude, background, sigma_f, sigma_a, divergent, gain) of a run of
+    cycles (oldest first). Amplitudes are corrected for the band-pass gain at the
+    frequency (0.7 at the band edges); the k-sigma test compares filtered with filtered."""
     n = periods.shape[0]
     srt = np.sort(periods)
     med = srt[n // 2] if n % 2 else 0.5 * (srt[n // 2 - 1] + srt[n // 2])
     f = 1.0 / med
-    fail = (False, f, 0.0, background, 0.0, 0.0, False)
+    fail = (False, f, 0.0, background, 0.0, 0.0, False, 1.0)
     if not band_lo <= f <= band_hi:
         return fail
     for k in range(n):
@@ -111,26 +136,29 @@ def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_d
                 break
     if divergent:
         amp = peaks[n - 1]
-    big = amp > abs_limit or (np.isfinite(background) and amp > k_sigma * background)
-    if not ((cv <= env_cv or divergent) and big and amp >= min_amp):
+    g = _gain(sos, tr, f, fs)
+    big = amp / g > abs_limit or (np.isfinite(background) and amp > k_sigma * background)
+    if not ((cv <= env_cv or divergent) and big and amp / g >= min_amp):
         return fail
     inv = 1.0 / periods
-    return (True, f, amp, background, inv.std() / math.sqrt(n), peaks.std() / math.sqrt(n),
-            divergent)
+    return (True, f, amp / g, background, inv.std() / math.sqrt(n),
+            peaks.std() / math.sqrt(n) / g, divergent, g)
 
 
 @njit(cache=True)
-def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ring_ns,
+def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, exc, ring_ns,
               zi, seg_sum, seg_n, bg_ring, bg_head, bg_cur, has_prev, prev_t, prev_y, prev_bg, has_up, last_up, peak, bg_at_up,
               cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_n, cyc_head,
               in_lco, lco_onset, lco_f, lco_amp, lco_bg, lco_peak, lco_growth, lco_quiet,
-              in_bad, bad_t0, skip):
+              in_bad, bad_t0, settle, restart, lco_gain):
     """Records (int part: kind, track, t_ns, aux; float part: 6 values) of one block.
 
     ``par``: samples per background segment, k_sigma, abs_limit_g, min_amplitude_g,
     freq_tolerance, envelope_cv, end_cycles, end_fraction, growth_factor, period_tolerance,
-    min_cycles, gap_bridge (ns), relaxed_cycles.
-    The background is
+    min_cycles, gap_bridge (ns), relaxed_cycles, rate_hz. ``zi0``: the filter state at rest
+    for a unit input (``sosfilt_zi``); after a hole the filter starts from that state times
+    the first good sample, so a 1 g offset does not ring through as a step. ``t_gap``: the
+    time the data stopped, before a gap of ``gap_ns``. The background is
     the rms of the quietest of the last segments (a minimum tracker: an oscillation that has
     been going on for a while does not raise its own bar). ONSET floats: frequency,
     amplitude, background, sigma_f, sigma_a, divergent (1: the envelope grows every cycle);
@@ -149,6 +177,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
     M = int(par[10])  # min_cycles
     M2 = int(par[12])  # relaxed_cycles (the cycle ring holds max(M, M2))
     bridge_ns = par[11]  # holes up to this long keep the run of cycles
+    fs = par[13]
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
     rf = np.zeros((cap, 6))
@@ -160,37 +189,48 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
         if gap_ns > 0:
             # a hole in the data: the filter restarts and the cycle around it is lost; a
             # short one (a dropped packet) keeps the run of cycles and an LCO in progress
+            if nr + 4 > ri.shape[0]:
+                ri, rf = _grow(ri, rf, nr)
             if gap_ns > bridge_ns:
-                nr = _reset(ri, rf, nr, cap, tr, t_gap, GAP, in_lco, lco_onset, lco_f,
-                            lco_peak, zi, has_prev, has_up, cyc_n)
+                nr = _reset(ri, rf, nr, ri.shape[0], tr, t_gap, GAP, in_lco, lco_onset, lco_f,
+                            lco_peak, restart, has_prev, has_up, cyc_n)
             else:
-                zi[tr, :, :] = 0.0
+                restart[tr] = True
                 has_prev[tr] = False
                 has_up[tr] = False
-                skip[tr] = True
         for i in range(n):
+            if nr + 4 > ri.shape[0]:
+                ri, rf = _grow(ri, rf, nr)
+            cap = ri.shape[0]
             if bad[i, j]:
                 # invalid samples: a hole, as above; longer than the bridge, it breaks the
                 # cycles (an LCO ends at its first sample)
                 if not in_bad[tr]:
                     in_bad[tr] = True
                     bad_t0[tr] = t[i]
-                    zi[tr, :, :] = 0.0
+                    restart[tr] = True
                     has_prev[tr] = False
                     has_up[tr] = False
-                    skip[tr] = True
                 if t[i] - bad_t0[tr] > bridge_ns and (in_lco[tr] or cyc_n[tr] > 0):
                     nr = _reset(ri, rf, nr, cap, tr, bad_t0[tr], INVALID, in_lco, lco_onset,
-                                lco_f, lco_peak, zi, has_prev, has_up, cyc_n)
+                                lco_f, lco_peak, restart, has_prev, has_up, cyc_n)
                 continue
             ti = t[i]
             if in_bad[tr]:
                 in_bad[tr] = False
                 if ti - bad_t0[tr] > bridge_ns and (in_lco[tr] or cyc_n[tr] > 0):
                     nr = _reset(ri, rf, nr, cap, tr, bad_t0[tr], INVALID, in_lco, lco_onset,
-                                lco_f, lco_peak, zi, has_prev, has_up, cyc_n)
+                                lco_f, lco_peak, restart, has_prev, has_up, cyc_n)
             # band-pass: cascaded biquads, transposed direct form II
             v = x[i, j]
+            if restart[tr]:
+                # from rest at this sample; the cycles of the next 1/band_lo (the slowest
+                # pole's transient, < 1 % by then) are not used
+                restart[tr] = False
+                settle[tr] = ti + np.int64(1e9 / band_lo[tr])
+                for s in range(S):
+                    zi[tr, s, 0] = zi0[tr, s, 0] * v
+                    zi[tr, s, 1] = zi0[tr, s, 1] * v
             for s in range(S):
                 b0, b1, b2 = sos[tr, s, 0], sos[tr, s, 1], sos[tr, s, 2]
                 a1, a2 = sos[tr, s, 4], sos[tr, s, 5]
@@ -221,8 +261,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
             if has_prev[tr] and prev_y[tr] < 0.0 and y >= 0.0:
                 w = -prev_y[tr] / (y - prev_y[tr])
                 tc = prev_t[tr] + np.int64(w * (ti - prev_t[tr]))
-                if has_up[tr] and skip[tr]:
-                    skip[tr] = False  # the first cycle after a hole: the filter settling
+                if has_up[tr] and last_up[tr] < settle[tr]:
+                    pass  # the filter settling after a hole
                 elif has_up[tr]:
                     # a cycle [last_up, tc]
                     t0c = last_up[tr]
@@ -240,7 +280,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
                         if not off_freq:
                             # follow a frequency that drifts (airspeed, load): a slow mean
                             lco_f[tr] += 0.2 * (f - lco_f[tr])
-                        quiet = pk < max(end_fraction * lco_amp[tr], k_sigma * 0.5 * lco_bg[tr])
+                        pkc = pk / lco_gain[tr]  # in g at the LCO frequency
+                        quiet = pkc < end_fraction * lco_amp[tr] or pk < k_sigma * 0.5 * lco_bg[tr]
                         if quiet or off_freq:
                             lco_quiet[tr] += 1
                         else:
@@ -254,13 +295,13 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
                             in_lco[tr] = False
                             cyc_n[tr] = 0
                         else:
-                            if pk > lco_peak[tr]:
-                                lco_peak[tr] = pk
-                            if pk > lco_amp[tr] * growth_factor * lco_growth[tr]:
+                            if pkc > lco_peak[tr]:
+                                lco_peak[tr] = pkc
+                            if pkc > lco_amp[tr] * growth_factor * lco_growth[tr]:
                                 lco_growth[tr] *= growth_factor
                                 if nr < cap:
                                     ri[nr, 0], ri[nr, 1], ri[nr, 2] = GROWTH, tr, tc
-                                    rf[nr, 0], rf[nr, 1] = pk, f
+                                    rf[nr, 0], rf[nr, 1] = pkc, f
                                     nr += 1
                     elif cyc_n[tr] >= M:
                         # strict: the last M cycles, every period within tol; relaxed: the
@@ -278,9 +319,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, band_lo, band_hi, par, exc, ri
                             res = _qualify(periods[:n_use], peaks[:n_use], ptol, tol,
                                            band_lo[tr], band_hi[tr], growth_factor,
                                            n_use == M, cyc_bg[tr, q0], k_sigma, abs_limit,
-                                           min_amp, env_cv)
+                                           min_amp, env_cv, sos, tr, fs)
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
-                                _, f, amp, background, sf, sa, divergent = res
+                                _, f, amp, background, sf, sa, divergent, gn = res
+                                lco_gain[tr] = gn
                                 onset = cyc_t0[tr, q0]
                                 in_lco[tr] = True
                                 lco_onset[tr] = onset

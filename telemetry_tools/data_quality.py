@@ -1,7 +1,9 @@
 """Data quality: gaps, NaN, saturation, stuck sensors and spikes, as events and masks.
 
-The mask (samples x channels, True = do not use) goes with each block to the other
-detectors. Every anomaly is reported once as an interval event (start, end, samples);
+Two masks per block (samples x channels, True = do not use), read through properties after
+:meth:`DataQuality.process`: ``last_mask`` (every anomaly) and ``last_invalid_mask`` (NaN,
+spikes, stuck: samples that were never measured; saturated samples are real, clipped
+measurements, whose zero crossings an oscillation detector still uses). Every anomaly is reported once as an interval event (start, end, samples);
 nothing is dropped silently.
 """
 
@@ -14,6 +16,7 @@ import numpy as np
 from ._dq_kernels import dq_block, new_state
 from .blocks import Block
 from .detector_base import config_from
+from .errors import ConfigError
 from .events import Event, EventKind, Quantity, Severity
 
 __all__ = ["DataQualityConfig", "DataQuality"]
@@ -34,7 +37,8 @@ class DataQualityConfig:
         never jumps several times its own recent range in one sample; a bit error does).
     saturation_run : int
         This many consecutive samples at the largest (or smallest) value seen so far are a
-        saturated sensor.
+        saturated sensor (at least 2; a signal that has spanned fewer than 64 quanta, a
+        quantised sensor at rest, is never flat-topped).
     full_scale : dict
         Known rails per channel (+-value); a sample at the rail is saturated.
     gap_periods : float
@@ -50,6 +54,23 @@ class DataQualityConfig:
     full_scale: dict = field(default_factory=dict)
     gap_periods: float = 1.5
     nan_only: tuple = ("excitation_cmd_deg",)
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not self.stuck_s > 0:
+            problems.append(f"stuck_s={self.stuck_s} must be > 0 s")
+        if not self.spike_factor > 0:
+            problems.append(f"spike_factor={self.spike_factor} must be > 0")
+        if int(self.saturation_run) != self.saturation_run or self.saturation_run < 2:
+            problems.append(f"saturation_run={self.saturation_run} must be an integer >= 2")
+        if not self.gap_periods > 1:
+            problems.append(f"gap_periods={self.gap_periods} must be > 1 sample period")
+        for ch, v in dict(self.full_scale).items():
+            if not (isinstance(v, (int, float)) and v > 0):
+                problems.append(f"full_scale[{ch!r}]={v!r} must be a positive number")
+        if problems:
+            raise ConfigError("[data_quality]: " + "; ".join(problems))
+        object.__setattr__(self, "nan_only", tuple(self.nan_only))
 
     @classmethod
     def from_dict(cls, data) -> "DataQualityConfig":
@@ -96,11 +117,24 @@ class DataQuality:
         self._last_end: dict[str, tuple[int, float]] = {}
         self.counts: dict[str, int] = {k.value: 0 for k in (
             EventKind.DATA_GAP, EventKind.SATURATION, EventKind.STUCK_SENSOR, EventKind.SPIKE)}
+        self._mask = np.zeros((0, 0), bool)
+        self._invalid = self._mask
+
+    @property
+    def last_mask(self) -> np.ndarray:
+        """Mask of the last block processed (samples x channels): every anomaly."""
+        return self._mask
+
+    @property
+    def last_invalid_mask(self) -> np.ndarray:
+        """Mask of the last block without saturation: NaN, spikes and stuck samples."""
+        return self._invalid
 
     # -- streaming contract -----------------------------------------------------------------
 
-    def process(self, block: Block, mask: np.ndarray | None = None) -> tuple[list[Event], np.ndarray]:
-        """Events for ``block`` and its mask (True = sample not usable)."""
+    def process(self, block: Block, mask: np.ndarray | None = None) -> list[Event]:
+        """Events for ``block``; its masks are then :attr:`last_mask` and
+        :attr:`last_invalid_mask`. ``mask`` (samples already known bad) is added to both."""
         events = self._gap(block)
         key = (block.group, tuple(block.channels))
         st = self._groups.get(key)
@@ -113,8 +147,12 @@ class DataQuality:
             x, st.checked, st.full_scale, n_stuck, float(self.config.spike_factor),
             int(self.config.saturation_run - 1), a["ring"], a["head"], a["finite_run"],
             a["cur_max"], a["cur_min"], a["run_value"], a["run_len"], a["vmax"], a["vmin"],
-            a["last"], a["rail_run"])
-        out_mask = m_nan | m_spike | m_stuck | m_sat
+            a["last"], a["rail_run"], a["quantum"])
+        invalid = m_nan | m_spike | m_stuck
+        if mask is not None:
+            invalid |= mask
+        out_mask = invalid | m_sat
+        self._mask, self._invalid = out_mask, invalid
         flagged = out_mask.any(axis=0)
         t = None
         for j in range(len(st.channels)):
@@ -124,7 +162,7 @@ class DataQuality:
                 t = block.times_ns()
             for kind, m in zip(_KINDS, (m_nan, m_spike, m_stuck, m_sat)):
                 events += self._intervals(st.open[j], kind, m[:, j], t, st.channels[j])
-        return events, out_mask
+        return events
 
     def finish(self) -> list[Event]:
         out = []

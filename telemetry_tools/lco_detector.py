@@ -19,8 +19,12 @@ declared when, over the last ``min_cycles`` cycles,
 
 and no known excitation (the FCS command channel) was active during the run or its
 ring-down. A hole in the data (a gap between blocks, or masked samples) of up to
-``gap_bridge_s`` keeps the run of cycles (the cycle around it is dropped while the filter
-restarts): a lost telemetry packet does not end an LCO or delay its declaration. Longer
+``gap_bridge_s`` keeps the run of cycles (the filter restarts from rest at the first good
+sample, and the cycles of the next 1/band-low seconds, its settling, are not used): a lost
+telemetry packet does not end an LCO or delay its declaration. Amplitudes are in g at the
+LCO frequency (divided by the band-pass gain there). Saturated samples are used (the
+pipeline passes only NaN, spikes and stuck samples as holes): a clipped oscillation still
+crosses zero, and its amplitude is then a lower bound. Longer
 holes break the run. Random turbulence response stays coherent for about 1/(2 pi zeta) cycles; its
 envelope is Rayleigh-like (coefficient of variation about 0.5), so the envelope test rejects
 it long before persistence alone would. Events: ``lco_onset`` (time of the first cycle of the
@@ -113,6 +117,7 @@ class _GroupTracks:
         sos = [signal.butter(config.filter_order // 2, config.bands_hz[b], btype="bandpass",
                              fs=rate_hz, output="sos") for _, b in self.tracks]
         self.sos = np.ascontiguousarray(np.array(sos, dtype=float))
+        self.zi0 = np.ascontiguousarray(np.array([signal.sosfilt_zi(s) for s in sos]))
         self.band_lo = np.array([config.bands_hz[b][0] for _, b in self.tracks])
         self.band_hi = np.array([config.bands_hz[b][1] for _, b in self.tracks])
         self.state = new_state(len(self.tracks), self.sos.shape[1],
@@ -123,7 +128,7 @@ class _GroupTracks:
                              config.envelope_cv, config.end_cycles, config.end_fraction,
                              config.growth_factor, config.period_tolerance,
                              config.min_cycles, config.gap_bridge_s * 1e9,
-                             config.relaxed_cycles])
+                             config.relaxed_cycles, float(rate_hz)])
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
 
@@ -169,16 +174,17 @@ class LcoDetector:
         if g is None:
             g = self._groups[key] = _GroupTracks(c, chans, block.channels, block.rate_hz)
         # a time gap: short ones are bridged, longer ones break every run in this group
-        gap_ns = 0
+        gap_ns, t_gap = 0, int(block.t0_ns)
         if block.group in self._expected and \
                 block.t0_ns > self._expected[block.group] + 0.5e9 / block.rate_hz:
-            gap_ns = int(block.t0_ns - self._expected[block.group])
+            t_gap = int(self._expected[block.group])  # where the data stopped
+            gap_ns = int(block.t0_ns - t_gap)
         self._expected[block.group] = block.end_ns
         x = np.ascontiguousarray(block.data, dtype=float)
         bad = ~np.isfinite(x) if mask is None else (mask | ~np.isfinite(x))
         exc = np.array(self._excitation.intervals, dtype=np.int64).reshape(-1, 2)
         st = g.state
-        ri, rf = lco_block(x, bad, t, gap_ns, int(block.t0_ns), g.col, g.sos, g.band_lo,
+        ri, rf = lco_block(x, bad, t, gap_ns, t_gap, g.col, g.sos, g.zi0, g.band_lo,
                            g.band_hi, g.par, exc, int(c.excitation_ringdown_s * 1e9),
                            *(st[k] for k in STATE_KEYS))
         if len(t):

@@ -113,7 +113,8 @@ class Pipeline:
     def process(self, block: Block) -> list[Event]:
         """Events produced by one block (and by earlier blocks whose values just arrived)."""
         self.n_blocks += 1
-        events, mask = self.data_quality.process(block)
+        events = self.data_quality.process(block)
+        mask = self.data_quality.last_mask
         t = block.times_ns()
         for ch in block.channels:
             if ch in FLIGHT_KEYS:
@@ -121,7 +122,10 @@ class Pipeline:
                 ok = ~mask[:, j]
                 self.context.update(ch, t[ok], np.asarray(block.data[ok, j], dtype=float))
         for det in self.detectors:
-            events += det.process(block, mask)
+            # a clipped oscillation still crosses zero: the LCO detector uses saturated
+            # samples (its amplitude is then a lower bound); the others do not
+            m = self.data_quality.last_invalid_mask if det is self.lco else mask
+            events += det.process(block, m)
         events += self.context.ready_events()
         return events
 

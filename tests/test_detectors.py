@@ -9,7 +9,7 @@ import pytest
 
 from simulator import FlightSimulator, load_scenario
 from telemetry_tools import Block, ConfigError
-from telemetry_tools.data_quality import DataQuality
+from telemetry_tools.data_quality import DataQuality, DataQualityConfig
 from telemetry_tools.pipeline import Pipeline, PipelineConfig
 from telemetry_tools.zero_crossing import ZeroCrossingConfig
 
@@ -127,16 +127,15 @@ def test_data_quality_is_chunk_invariant_and_counts_each_anomaly():
     rng = np.random.default_rng(0)
     x = rng.standard_normal((20000, 3)).astype(np.float32) * 0.01
     x[5000, 0] = 2.0                 # a spike
-    x[8000:9500, 1] = 0.123          # stuck for 0.75 s
+    x[8000:9500, 1] = x[7999, 1]     # stuck at its last value for 0.75 s
     x[12000:12003, 2] = np.nan       # invalid samples
     chs = ("accel_surface_tip_g", "accel_surface_root_g", "accel_pilot_seat_g")
 
     def run(per):
         dq, ev, masks = DataQuality(), [], []
         for k, i in enumerate(range(0, 20000, per)):
-            e, m = dq.process(Block("fast", k, i * 500000, 2000.0, chs, x[i:i + per]))
-            ev += e
-            masks.append(m)
+            ev += dq.process(Block("fast", k, i * 500000, 2000.0, chs, x[i:i + per]))
+            masks.append(dq.last_mask)
         return sorted((e.kind.value, e.t_ns, e.t_end_ns, e.channels) for e in ev + dq.finish()), \
             np.concatenate(masks)
 
@@ -144,11 +143,35 @@ def test_data_quality_is_chunk_invariant_and_counts_each_anomaly():
     for per in (1, 37, 20000):
         ev, mask = run(per)
         assert ev == ref_ev and np.array_equal(mask, ref_mask), per
-    got = {(k, ch[0]) for k, _, _, ch in ref_ev}
-    assert ("spike", chs[0]) in got and ("stuck_sensor", chs[1]) in got
-    assert ("data_gap", chs[2]) in got
-    assert ref_mask[5000, 0] and ref_mask[12001, 2] and ref_mask[9400, 1]
-    assert not ref_mask[100:4900, 0].any()  # clean noise is not flagged
+    # exactly the three anomalies, each once, where they were put
+    assert [(k, ch[0]) for k, _, _, ch in ref_ev] == [
+        ("data_gap", chs[2]), ("spike", chs[0]), ("stuck_sensor", chs[1])]
+    t_of = {k: (t0, t1) for k, t0, t1, _ in ref_ev}
+    assert t_of["spike"] == (5000 * 500000, 5000 * 500000)
+    assert t_of["data_gap"] == (12000 * 500000, 12002 * 500000)
+    # stuck from the n-th repeat on (0.5 s = 1000 samples): a causal check cannot know before
+    assert t_of["stuck_sensor"] == (8998 * 500000, 9499 * 500000)  # run starts at 7999
+    assert ref_mask.sum(axis=0).tolist() == [1, 502, 3]
+
+
+def test_saturation_is_a_flat_top_of_a_moving_signal_not_a_quantised_sensor_at_rest():
+    rng = np.random.default_rng(4)
+    t = np.arange(20000) / 2000.0
+    lsb = 0.001
+    # a sensor at rest: two codes of noise; a clipped sine at +-0.5 g
+    rest = np.round(0.4 * lsb * rng.standard_normal(len(t)) / lsb) * lsb
+    clipped = np.clip(np.sin(2 * np.pi * 10 * t) * 0.8, -0.5, 0.5)
+    x = np.column_stack([rest, clipped])
+    dq = DataQuality()
+    ev = dq.process(Block("fast", 0, 0, 2000.0, ("a_g", "b_g"), x)) + dq.finish()
+    sat = dq.last_mask & ~dq.last_invalid_mask
+    assert not sat[:, 0].any() and not any(e.channels == ("a_g",) for e in ev
+                                             if e.kind.value == "saturation")
+    # every clipped sample after the rail has been seen (and the run of 5 reached) is saturated
+    on_rail = np.abs(clipped) >= 0.5
+    assert sat[:, 1].sum() > 0.9 * on_rail[2000:].sum() and not sat[~on_rail, 1].any()
+    with pytest.raises(ConfigError, match="saturation_run=1 must be an integer >= 2"):
+        DataQualityConfig(saturation_run=1)
 
 
 def test_unknown_detector_config_keys_are_rejected():
@@ -194,7 +217,7 @@ def test_lco_on_a_steady_sine_with_a_lost_packet_is_one_lco():
     assert abs(on[0].t_ns / 1e9 - 2.0) < 0.15 and on[0].value("declared_after").value < 1.0
     ev = _lco_events(_accel_blocks(x, drop=set(range(100, 120))))  # 1 s lost
     first_end = kinds(ev, "lco_end")[0]
-    assert "data gap" in first_end.message and first_end.t_ns == 6_000_000_000
+    assert "data gap" in first_end.message and first_end.t_ns == 5_000_000_000  # data stopped
     assert len(kinds(ev, "lco_onset")) == 2
 
 
@@ -211,3 +234,41 @@ def test_divergent_oscillation_is_declared_while_it_grows():
     assert "DIVERGENT" in on[0].message
     declared = on[0].t_ns / 1e9 + on[0].value("declared_after").value
     assert declared < 2.0 + 20 / 12  # within 20 cycles of the start of the growth
+
+
+@pytest.mark.parametrize("f_hz", [4.5, 36.0])
+def test_lco_amplitude_in_g_at_the_band_edges_on_a_1g_offset(f_hz):
+    """The band-pass (4-40 Hz) passes 0.7-0.9 of the amplitude near its edges; the reported
+    amplitude is corrected by its gain at the LCO frequency. The accelerometer reads 1 g at
+    rest and loses a packet: the filter restarts from rest at the offset, so the hole keeps
+    the LCO (no end, no second onset) and leaves no step transient."""
+    rng = np.random.default_rng(8)
+    t = np.arange(int(20 * 2000)) / 2000
+    x = 1.0 + np.where(t > 2.0, 0.3 * np.sin(2 * np.pi * f_hz * t), 0.0) \
+        + 0.005 * rng.standard_normal(len(t))
+    ev = _lco_events(_accel_blocks(x, drop={150}))
+    on, ends = kinds(ev, "lco_onset"), kinds(ev, "lco_end")
+    assert len(on) == 1 and len(ends) == 1 and "end of data" in ends[0].message
+    assert on[0].value("amplitude").value == pytest.approx(0.3, rel=0.03)
+    assert ends[0].value("peak_amplitude").value == pytest.approx(0.3, rel=0.05)
+    assert on[0].value("frequency").value == pytest.approx(f_hz, rel=0.01)
+
+
+def test_clipped_lco_is_declared_through_the_pipeline():
+    """A 10 Hz, 3 g oscillation on a +-2 g accelerometer: data quality reports saturation,
+    and the LCO detector still counts the cycles of the clipped signal (its amplitude is
+    then a lower bound)."""
+    from telemetry_tools.channels import ChannelRegistry, ChannelSpec
+
+    reg = ChannelRegistry([ChannelSpec("accel_g", "g", "acceleration", 2000.0)])
+    rng = np.random.default_rng(9)
+    t = np.arange(int(12 * 2000)) / 2000
+    x = 1.0 + np.where(t > 2.0, 3.0 * np.sin(2 * np.pi * 10 * t), 0.0) \
+        + 0.01 * rng.standard_normal(len(t))
+    ev = Pipeline(reg, PipelineConfig(zero_crossing=())).run(
+        _accel_blocks(np.clip(x, -1.0, 3.0)))
+    assert kinds(ev, "saturation")
+    on = kinds(ev, "lco_onset")
+    assert len(on) == 1 and abs(on[0].t_ns / 1e9 - 2.0) < 0.2
+    assert on[0].value("frequency").value == pytest.approx(10.0, rel=0.01)
+    assert on[0].value("amplitude").value > 1.5  # clipped at 2 g from the offset
