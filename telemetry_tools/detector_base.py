@@ -158,6 +158,7 @@ class _Wait:
     t_ns: int
     build: object  # callable(context) -> Event
     needs: tuple[str, ...]
+    known_ns: int  # when the event was known (a hold is measured from here)
 
 
 class FlightContext:
@@ -169,16 +170,31 @@ class FlightContext:
     groups' blocks arrive.
     """
 
-    #: A needed series lagging this far behind the rest of the stream is taken as gone.
-    STALE_NS = 60_000_000_000
-
-    def __init__(self, expected: set[str] | None = None) -> None:
+    def __init__(self, expected: set[str] | None = None, max_hold_s: float | None = None) -> None:
+        """
+        Parameters
+        ----------
+        expected : set of str, optional
+            Series the stream carries or a detector publishes: an event waits only for
+            those (None: for all it names).
+        max_hold_s : float, optional
+            Longest an event is held (in stream time after it was known) for a value of
+            another group. None: until the value arrives or the stream ends; the result
+            then does not depend on how the groups' blocks interleave (replay, screening).
+            A live monitor sets a short hold (0.5 s) so that an alarm never waits for a
+            lagging or lost telemetry group; the event then carries what had arrived.
+        """
         self.series: dict[str, TimeSeriesBuffer] = {}
         self._waiting: list[_Wait] = []
-        # Channels the stream carries: an event waits only for those (None: wait for all).
         self.expected = expected
-        self.excitation_until_ns: int = -1  # end of the last known excitation (+ ring-down)
-        self.ground_offset_nm: dict[str, float] = {}
+        self._hold_ns = None if max_hold_s is None else int(max_hold_s * 1e9)
+        self._now_ns: int | None = None  # latest stream time seen in any group
+
+    def note_time(self, t_ns: int) -> None:
+        """The stream has reached ``t_ns`` (in any group, whether or not its channels are
+        kept here): holds are measured against it."""
+        if self._now_ns is None or t_ns > self._now_ns:
+            self._now_ns = int(t_ns)
 
     def buffer(self, name: str) -> TimeSeriesBuffer:
         if name not in self.series:
@@ -195,23 +211,28 @@ class FlightContext:
         b = self.series.get(name)
         return b is not None and b.latest_ns is not None and b.latest_ns >= t_ns
 
-    def when_available(self, t_ns: int, needs: tuple[str, ...], build) -> None:
+    def when_available(self, t_ns: int, needs: tuple[str, ...], build,
+                       known_ns: int | None = None) -> None:
         """Run ``build(context)`` once ``needs`` reach ``t_ns`` (see class doc); it returns
-        an :class:`Event`, a list of them or None."""
+        an :class:`Event`, a list of them or None. ``known_ns``: when the event was known
+        (its declaration; default ``t_ns``), from which the hold is measured."""
         if self.expected is not None:
             needs = tuple(n for n in needs if n in self.expected)
-        self._waiting.append(_Wait(t_ns, build, needs))
+        self._waiting.append(_Wait(t_ns, build, needs, t_ns if known_ns is None else known_ns))
 
     def ready_events(self, final: bool = False) -> list[Event]:
-        """Events whose needed values have arrived (all of them when ``final``). A needed
-        series that lags :attr:`STALE_NS` behind the rest of the stream is not waited for
-        (a telemetry group that stopped must not hold the alarms back)."""
+        """Events whose needed values have arrived (all of them when ``final``). An event
+        is not held longer than the hold (see ``max_hold_s``) in stream time: a telemetry
+        group that stopped must not hold the alarms back."""
         latest = max((b.latest_ns for b in self.series.values() if b.latest_ns is not None),
-                     default=None)
+                     default=self._now_ns)
+        if self._now_ns is not None:
+            latest = max(latest, self._now_ns)
         out, keep = [], []
         for w in self._waiting:
             ready = all(self.covers(n, w.t_ns) for n in w.needs)
-            stale = latest is not None and latest - w.t_ns > self.STALE_NS
+            stale = (self._hold_ns is not None and latest is not None
+                     and latest - w.known_ns > self._hold_ns)
             (out if final or ready or stale else keep).append(w)
         self._waiting = keep
         events = []
@@ -222,7 +243,3 @@ class FlightContext:
             elif built is not None:
                 events.append(built)
         return events
-
-    def flight_values(self, t_ns: int) -> dict[str, float]:
-        """Nz, Mach, CAS, altitude, q at ``t_ns`` (NaN where not received)."""
-        return {ch: self.value(ch, t_ns) for ch in FLIGHT_KEYS}

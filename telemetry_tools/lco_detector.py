@@ -143,10 +143,25 @@ class LcoDetector:
     name = "lco"
 
     def __init__(self, config: LcoConfig | None = None, context: FlightContext | None = None,
-                 acceleration_channels: tuple[str, ...] = ()):
+                 acceleration_channels: tuple[str, ...] = (),
+                 hinge_keys: tuple[str, str] | None = None):
+        """
+        Parameters
+        ----------
+        config : LcoConfig, optional
+        context : FlightContext, optional
+            Shared with the other detectors (excitation, hinge moment).
+        acceleration_channels : tuple of str
+            Channels watched when ``config.channels`` is None.
+        hinge_keys : (str, str), optional
+            The context series of the smoothed hinge moment and of its near-zero band, as
+            a :class:`ZeroCrossingDetector` publishes them (``published_keys``); an onset
+            then says whether the surface was unloaded. None: onsets carry no hinge moment.
+        """
         self.config = config or LcoConfig()
         self.context = context if context is not None else FlightContext()
         self._accel = tuple(acceleration_channels)
+        self._hinge = hinge_keys
         self._groups: dict[tuple[str, tuple[str, ...]], _GroupTracks] = {}
         self._expected: dict[str, int] = {}
         self._excitation = ExcitationLog()
@@ -164,6 +179,7 @@ class LcoDetector:
     def process(self, block: Block, mask: np.ndarray | None = None) -> list[Event]:
         c = self.config
         t = block.times_ns()
+        self.context.note_time(block.end_ns)
         self._note_excitation(block, t)
         chans = tuple(ch for ch in block.channels
                       if (ch in c.channels if c.channels is not None else ch in self._accel))
@@ -234,8 +250,8 @@ class LcoDetector:
 
         def build(ctx, others):
             chans = (ch, *others)
-            hm = ctx.value("hinge_moment_nm", onset)
-            zb = ctx.value("zero_band", onset)
+            hm = ctx.value(self._hinge[0], onset) if self._hinge else math.nan
+            zb = ctx.value(self._hinge[1], onset) if self._hinge else math.nan
             vals = [Quantity("frequency", f, "Hz", f_sigma),
                     Quantity("amplitude", amp, "g", a_sigma),
                     Quantity("background", bgv, "g"),
@@ -265,8 +281,9 @@ class LcoDetector:
                 h.channel for h in self._history if h is not state and h.channel != state.channel
                 and h.declared_ns <= t and (h.end_ns is None or h.end_ns >= t)
                 and abs(h.frequency_hz / state.frequency_hz - 1) < 0.05))
-            self.context.when_available(state.t_onset_ns, ("hinge_moment_nm",),
-                                        lambda ctx, b=build, o=others: b(ctx, o))
+            self.context.when_available(state.t_onset_ns, self._hinge or (),
+                                        lambda ctx, b=build, o=others: b(ctx, o),
+                                        known_ns=state.declared_ns)
         self._onsets = []
 
     def finish(self) -> list[Event]:
@@ -290,6 +307,3 @@ class LcoDetector:
         ch = self.config.excitation_channel
         if ch in block.channels:
             self._excitation.note(t, block.data[:, block.channels.index(ch)])
-
-    def _excited(self, t0: int, t1: int) -> bool:
-        return self._excitation.overlaps(t0, t1, self.config.excitation_ringdown_s)

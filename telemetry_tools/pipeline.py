@@ -81,23 +81,34 @@ class Pipeline:
     registry : ChannelRegistry
         Channels of the stream (detectors pick their inputs by quantity).
     config : PipelineConfig, optional
+    max_hold_s : float, optional
+        Longest an event waits for another telemetry group's value (see
+        :class:`FlightContext`). None (replay, screening): results independent of how the
+        groups interleave; a live monitor passes 0.5.
     """
 
-    def __init__(self, registry: ChannelRegistry, config: PipelineConfig | None = None):
+    def __init__(self, registry: ChannelRegistry, config: PipelineConfig | None = None,
+                 max_hold_s: float | None = None):
         self.config = cfg = config or PipelineConfig()
         self.registry = registry
-        # Events wait for values of other groups only if the stream carries them.
-        self.context = FlightContext(
-            expected={s.name for s in registry} | {"hinge_moment_nm", "zero_band"}
-            if any(q.quantity == "hinge_moment" for q in registry)
-            else {s.name for s in registry})
-        self.data_quality = DataQuality(cfg.data_quality)
         zcs = cfg.zero_crossing
         if zcs is None:
             zcs = tuple(ZeroCrossingConfig(channel=s.name) for s in registry.by_quantity("hinge_moment"))
+        for z in zcs:
+            if z.channel not in registry:
+                raise ConfigError(f"[[zero_crossing]] channel {z.channel!r} is not in the "
+                                  f"stream; its hinge-moment channels: "
+                                  f"{[s.name for s in registry.by_quantity('hinge_moment')]}")
+        # Events wait only for series the stream carries or a configured detector fills.
+        self.context = FlightContext(set(), max_hold_s)
         self.zero_crossing = [ZeroCrossingDetector(z, self.context) for z in zcs]
+        self.context.expected = {s.name for s in registry} | {
+            k for z in self.zero_crossing for k in z.published_keys}
+        self.data_quality = DataQuality(cfg.data_quality)
         accel = tuple(s.name for s in registry.by_quantity("acceleration"))
-        self.lco = LcoDetector(cfg.lco, self.context, accel) if cfg.lco is not None else None
+        # onsets say whether the first (primary) hinge-moment gauge was in its band
+        hinge = self.zero_crossing[0].published_keys if self.zero_crossing else None
+        self.lco = LcoDetector(cfg.lco, self.context, accel, hinge) if cfg.lco is not None else None
         self.modal = None
         if cfg.modal is not None:
             from .modal_tracker import ModalTracker
@@ -113,6 +124,7 @@ class Pipeline:
     def process(self, block: Block) -> list[Event]:
         """Events produced by one block (and by earlier blocks whose values just arrived)."""
         self.n_blocks += 1
+        self.context.note_time(block.end_ns)
         events = self.data_quality.process(block)
         mask = self.data_quality.last_mask
         t = block.times_ns()

@@ -115,6 +115,12 @@ class Guidance:
 class ZeroCrossingDetector:
     """See module docstring. Streaming: :meth:`process` one block, :meth:`finish` at the end."""
 
+    @property
+    def published_keys(self) -> tuple[str, str]:
+        """Context series this detector fills: the smoothed hinge moment (50 Hz, N·m, zero
+        at the offset) and its near-zero band (1 inside, 0 outside)."""
+        return self._hm_key, self._band_key
+
     def __init__(self, config: ZeroCrossingConfig | None = None,
                  context: FlightContext | None = None):
         self.config = c = config or ZeroCrossingConfig()

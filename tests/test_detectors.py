@@ -272,3 +272,45 @@ def test_clipped_lco_is_declared_through_the_pipeline():
     assert len(on) == 1 and abs(on[0].t_ns / 1e9 - 2.0) < 0.2
     assert on[0].value("frequency").value == pytest.approx(10.0, rel=0.01)
     assert on[0].value("amplitude").value > 1.5  # clipped at 2 g from the offset
+
+
+def _emitted_when(pipe, blocks, kind):
+    """(event, stream time of the block that produced it) for each event of ``kind``."""
+    out = []
+    for b in blocks:
+        out += [(e, b.end_ns) for e in pipe.process(b) if e.kind.value == kind]
+    return out + [(e, None) for e in pipe.finish() if e.kind.value == kind]
+
+
+def test_lco_onset_waits_only_for_a_hinge_moment_that_is_published():
+    """No hinge-moment gauge: the onset is emitted in the block that declares it. A gauge
+    with its own name: the onset carries its value. A gauge whose telemetry stopped: a
+    live pipeline (hold 0.5 s) still raises the alarm at once; a replay one waits."""
+    from telemetry_tools.channels import ChannelRegistry, ChannelSpec
+
+    rng = np.random.default_rng(10)
+    t = np.arange(int(10 * 2000)) / 2000
+    x = np.where(t > 2.0, 0.4 * np.sin(2 * np.pi * 10 * t), 0.0) + 0.01 * rng.standard_normal(len(t))
+    acc = _accel_blocks(x)
+    reg = ChannelRegistry([ChannelSpec("accel_g", "g", "acceleration", 2000.0)])
+    (on, at), = _emitted_when(Pipeline(reg), acc, "lco_onset")
+    declared = on.t_ns + on.value("declared_after").value * 1e9
+    assert at is not None and at - declared <= 0.05e9
+    assert "hinge_moment" not in [q.name for q in on.values]
+
+    reg.register(ChannelSpec("hm_left_nm", "N·m", "hinge_moment", 200.0))
+    t_hm = np.arange(int(10 * 200)) / 200
+    hm = 1000.0 * np.cos(2 * np.pi * t_hm / 40)  # ~+1000 N·m, out of its +-400 N·m band
+    hm_blocks = [Block("hm", k, int(i * 5e6), 200.0, ("hm_left_nm",), hm[i:i + 10, None])
+                 for k, i in enumerate(range(0, len(hm), 10))]
+    both = [b for pair in zip(acc, hm_blocks) for b in pair]
+    (on, at), = _emitted_when(Pipeline(reg), both, "lco_onset")
+    assert on.value("hinge_moment").value == pytest.approx(1000.0 * np.cos(2 * np.pi * on.t_ns / 40e9), abs=10.0)
+    assert on.value("in_zero_band").value == 0.0
+
+    stopped = [b for b in both if b.group != "hm" or b.t0_ns < 1.0e9]  # gauge lost at 1 s
+    (on, at), = _emitted_when(Pipeline(reg, max_hold_s=0.5), stopped, "lco_onset")
+    declared = on.t_ns + on.value("declared_after").value * 1e9
+    assert at is not None and at - declared <= 0.55e9
+    (on, at), = _emitted_when(Pipeline(reg), stopped, "lco_onset")
+    assert at is None  # replay: held for the gauge up to the end of this 10 s stream
