@@ -88,9 +88,13 @@ class TimeSeriesBuffer:
         return self.t[-1] if self.t else None
 
     def extend(self, t_ns: np.ndarray, values: np.ndarray) -> None:
+        """Append samples (later than those held). What was older than ``keep_ns`` before
+        this call is dropped: a block is kept whole until the next one, so events looked up
+        in it do not depend on how long the blocks are (a whole flight in one block)."""
         t_ns = np.asarray(t_ns)
         if not len(t_ns):
             return
+        horizon = (self.t[-1] - self.keep_ns) if self.t else None
         if (not self.t or t_ns[0] > self.t[-1]) and (len(t_ns) < 2 or np.all(np.diff(t_ns) > 0)):
             self.t.extend(t_ns.tolist())
             self.v.extend(np.asarray(values, dtype=float).tolist())
@@ -100,8 +104,7 @@ class TimeSeriesBuffer:
                     continue  # out of order or repeated: keep the first
                 self.t.append(t)
                 self.v.append(v)
-        horizon = (self.t[-1] - self.keep_ns) if self.t else 0
-        while self.t and self.t[0] < horizon:
+        while horizon is not None and self.t and self.t[0] < horizon:
             self.t.popleft()
             self.v.popleft()
 
@@ -189,6 +192,16 @@ class FlightContext:
         self.expected = expected
         self._hold_ns = None if max_hold_s is None else int(max_hold_s * 1e9)
         self._now_ns: int | None = None  # latest stream time seen in any group
+        self._first_above: dict[tuple[str, float], int | None] = {}
+
+    def watch_level(self, name: str, level: float) -> None:
+        """Remember the first time series ``name`` reaches ``level`` (the take-off, when
+        dynamic pressure passes the ground threshold), however far back it lies."""
+        self._first_above.setdefault((name, float(level)), None)
+
+    def first_above(self, name: str, level: float) -> int | None:
+        """First time ``name`` reached ``level`` (see :meth:`watch_level`), or None."""
+        return self._first_above.get((name, float(level)))
 
     def note_time(self, t_ns: int) -> None:
         """The stream has reached ``t_ns`` (in any group, whether or not its channels are
@@ -202,6 +215,11 @@ class FlightContext:
         return self.series[name]
 
     def update(self, name: str, t_ns: np.ndarray, values: np.ndarray) -> None:
+        for (n, level), t_first in self._first_above.items():
+            if n == name and t_first is None and len(values):
+                above = np.asarray(values, dtype=float) >= level
+                if above.any():
+                    self._first_above[(n, level)] = int(np.asarray(t_ns)[np.argmax(above)])
         self.buffer(name).extend(t_ns, values)
 
     def value(self, name: str, t_ns: int) -> float:

@@ -66,6 +66,9 @@ class ZeroCrossingConfig:
         side (the fit then has both sides), when it turns back, or at the end of the data.
     fit_window_s : float
         Longest history kept for that fit.
+    max_wait_q_s : float
+        Samples wait for the dynamic pressure (ground or air?) at most this long in stream
+        time; then detection starts without a measured zero (a CAUTION says so).
     """
 
     channel: str = "hinge_moment_nm"
@@ -82,6 +85,7 @@ class ZeroCrossingConfig:
     rate_window_s: float = 0.5
     fit_band: tuple[float, float] = (0.25, 1.0)
     fit_window_s: float = 60.0
+    max_wait_q_s: float = 120.0
 
     @classmethod
     def from_dict(cls, data) -> "ZeroCrossingConfig":
@@ -133,16 +137,20 @@ class ZeroCrossingDetector:
         self._delay_ns = 0
         self._offset = c.offset_nm
         self._offset_fixed = c.offset_nm is not None
-        self._ground: deque = deque()  # raw samples waiting for the dynamic pressure
+        # Samples wait until the dynamic pressure says ground or air: on the ground they
+        # make the zero and are not searched for crossings; detection starts, fresh, at
+        # take-off. Without a dynamic-pressure channel there is no wait and no ground zero.
+        self._held: deque = deque()  # (t_ns, raw, gap before) chunks
         self._ground_sum = 0.0
         self._ground_n = 0
-        self._ground_t0 = None
         self._airborne = False
+        self.context.watch_level("dynamic_pressure_pa", c.ground_q_pa)
         # detection state (see _zc_kernels): side of zero, last sign change, pending
         # crossing, band, and the recent smoothed samples for the rate and the fit
         self._st: dict | None = None
         self._n_seen = 0               # smoothed samples so far (decimation of the context)
         self._expected_ns: int | None = None
+        self._last_raw: float | None = None  # last good raw sample (masked samples hold it)
         self._guidance: Guidance | None = None
         self._rate_hz = None
         self.crossings: list[Event] = []
@@ -172,21 +180,42 @@ class ZeroCrossingDetector:
         t = block.times_ns()
         if self._filter is None or self._rate_hz != block.rate_hz:
             self._setup(block.rate_hz)
-        if self._expected_ns is not None and block.t0_ns > self._expected_ns + 0.5e9 / block.rate_hz:
-            self._after_gap()
+        prev_end = self._expected_ns
+        gap = prev_end is not None and block.t0_ns > prev_end + 0.5e9 / block.rate_hz
         self._expected_ns = block.end_ns
-        events = self._learn_offset(t, raw)
+        events = []
+        if not self._airborne and prev_end is not None:
+            # what the dynamic pressure has told since the last block, then the live limit,
+            # judged at the end of the last block (one long block is not a long wait)
+            events += self._drain(final=False)
+            events += self._give_up_waiting(int(prev_end))
+        if self._airborne:
+            events += self._detect(t, raw, gap)
+        else:
+            self._held.append((t, raw, gap))
+            events += self._drain(final=False)
+        return events + self.context.ready_events()
+
+    def _detect(self, t: np.ndarray, raw: np.ndarray, gap: bool) -> list[Event]:
+        """Run the detection over airborne samples (NaN where masked)."""
+        c = self.config
+        if gap:
+            self._after_gap()
+        events: list[Event] = []
         # NaN (masked) samples hold the filter at the last good value; no detection there.
         good = np.isfinite(raw)
-        if not good.any():
-            return events + self.context.ready_events()
+        if not good.any() and self._last_raw is None:
+            return events  # nothing yet to hold the filter at
+        # (held at the last good raw sample, of this block or an earlier one, so that the
+        # filter's input does not depend on where blocks begin)
         filled = raw
         if not good.all():
             idx = np.where(good, np.arange(len(raw)), -1)
             np.maximum.accumulate(idx, out=idx)
-            si, sf = self._st["si"], self._st["sf"]
-            first = sf[F_PREV_Y] + (self._offset or 0.0) if si[I_HAS_PREV] else raw[good][0]
+            first = self._last_raw if self._last_raw is not None else raw[good][0]
             filled = np.where(idx >= 0, raw[np.maximum(idx, 0)], first)
+        if good.any():
+            self._last_raw = float(raw[good][-1])
         y = self._filter(filled)[:, 0] - (self._offset or 0.0)
         tc = t - self._delay_ns  # the smoothed value at t describes the moment at t - delay
         st = self._st
@@ -201,7 +230,7 @@ class ZeroCrossingDetector:
                                  else EventKind.ZERO_BAND_EXIT, t_ns, yv, rate, band_t0)
         self._publish(tc, y, good)
         self._update_guidance()
-        return events + self.context.ready_events()
+        return events
 
     def _publish(self, tc: np.ndarray, y: np.ndarray, good: np.ndarray) -> None:
         """The smoothed moment and the band flag for other detectors, at about 50 Hz (the
@@ -232,6 +261,7 @@ class ZeroCrossingDetector:
                                   c.band, self._offset or 0.0, self._offset is not None)
 
     def finish(self) -> list[Event]:
+        events = self._drain(final=True)
         if self._st is not None:
             si, sf = self._st["si"], self._st["sf"]
             if si[I_HAS_PEND]:
@@ -239,7 +269,7 @@ class ZeroCrossingDetector:
             if si[I_IN_BAND] and si[I_HAS_PREV]:
                 self._band_event(EventKind.ZERO_BAND_EXIT, int(si[I_PREV_T]), float(sf[F_PREV_Y]),
                                  self._rate(), int(si[I_BAND_T0]), final=True)
-        return self.context.ready_events(final=True)
+        return events + self.context.ready_events(final=True)
 
     # -- internals -----------------------------------------------------------------------------
 
@@ -266,6 +296,7 @@ class ZeroCrossingDetector:
             self._band_event(EventKind.ZERO_BAND_EXIT, int(si[I_PREV_T]), float(sf[F_PREV_Y]),
                              self._rate(), int(si[I_BAND_T0]), why="data gap")
         self._filter.reset()
+        self._last_raw = None
         for k in (I_IN_BAND, I_HAS_PREV, I_SIDE, I_HAS_LC, I_R_N, I_H_N, I_HAS_PEND):
             si[k] = 0
 
@@ -278,37 +309,88 @@ class ZeroCrossingDetector:
         self._st = new_state(int(math.ceil(c.rate_window_s * rate_hz)),
                              int(math.ceil(c.fit_window_s * rate_hz)))
 
-    def _learn_offset(self, t: np.ndarray, raw: np.ndarray) -> list[Event]:
-        """Average the on-ground reading; freeze it as the zero when the aircraft is
-        airborne (dynamic pressure above the ground threshold)."""
-        if self._offset_fixed or self._airborne:
-            return []
-        self._ground.extend(zip(t.tolist(), raw.tolist()))
+    def _waits_for_q(self) -> bool:
+        exp = self.context.expected
+        return exp is None or "dynamic_pressure_pa" in exp
+
+    def _drain(self, final: bool) -> list[Event]:
+        """Held samples whose ground / air state is now known: ground samples make the zero,
+        airborne ones go to detection. ``final``: the stream has ended; what the dynamic
+        pressure never covered is taken as still on the ground, or, when there was no
+        dynamic pressure at all, as airborne with no measured zero."""
+        c = self.config
+        events: list[Event] = []
         q = self.context.series.get("dynamic_pressure_pa")
-        events = []
-        while self._ground and q is not None and q.latest_ns is not None and \
-                self._ground[0][0] <= q.latest_ns:
-            ts, v = self._ground.popleft()
-            if self.context.value("dynamic_pressure_pa", ts) < self.config.ground_q_pa:
-                if math.isfinite(v):
-                    self._ground_sum += v
-                    self._ground_n += 1
-                    self._ground_t0 = ts if self._ground_t0 is None else self._ground_t0
+        q_seen = q is not None and q.latest_ns is not None
+        while self._held:
+            t, raw, gap = self._held[0]
+            if self._airborne:
+                self._held.popleft()
+                events += self._detect(t, raw, gap)
+                continue
+            t_off = self.context.first_above("dynamic_pressure_pa", c.ground_q_pa)
+            if t_off is None and not self._waits_for_q():
+                t_off = int(t[0])  # no dynamic pressure in the stream: airborne throughout
+            if t_off is None and final and not q_seen:
+                t_off = int(t[0])
+            if t_off is not None:
+                n_ground = int(np.searchsorted(t, t_off))
+            elif final:
+                n_ground = len(t)
+            elif q_seen:
+                n_ground = int(np.searchsorted(t, q.latest_ns, side="right"))
             else:
-                self._airborne = True
-                self._ground.clear()
-                if self._ground_n and self._ground_n / self._rate_hz >= self.config.ground_min_s:
-                    self._offset = self._ground_sum / self._ground_n
-                    dur = self._ground_n / self._rate_hz
-                    events.append(Event(
-                        EventKind.ZERO_OFFSET, ts, self.name, Severity.INFO, (self.config.channel,),
-                        f"{self.config.channel}: on-ground reading {self._offset:+.1f} N·m over "
-                        f"{dur:.1f} s taken as the zero (a calibration offset, not a crossing)",
-                        values=(Quantity("offset", self._offset, "N·m"),
-                                Quantity("ground_time", dur, "s"))))
-        while len(self._ground) > 120 * (self._rate_hz or 1):  # bounded: 2 min without q
-            self._ground.popleft()
+                break
+            g = raw[:n_ground]
+            g = g[np.isfinite(g)]
+            self._ground_sum += float(g.sum())
+            self._ground_n += len(g)
+            if n_ground == len(t):
+                self._held.popleft()  # all on the ground
+                continue
+            self._held[0] = (t[n_ground:], raw[n_ground:], gap and n_ground == 0)
+            if t_off is None:
+                break  # the rest waits for the dynamic pressure
+            events += self._take_off(t_off)
         return events
+
+    def _take_off(self, t_off: int) -> list[Event]:
+        """The ground reading becomes the zero; detection starts (fresh) from here."""
+        c = self.config
+        self._airborne = True
+        dur = self._ground_n / self._rate_hz
+        if self._offset_fixed:
+            return []
+        if self._ground_n and dur >= c.ground_min_s:
+            self._offset = self._ground_sum / self._ground_n
+            return [Event(
+                EventKind.ZERO_OFFSET, t_off, self.name, Severity.INFO, (c.channel,),
+                f"{c.channel}: on-ground reading {self._offset:+.1f} N·m over "
+                f"{dur:.1f} s taken as the zero (a calibration offset, not a crossing)",
+                values=(Quantity("offset", self._offset, "N·m"),
+                        Quantity("ground_time", dur, "s")))]
+        return [Event(
+            EventKind.ZERO_OFFSET, t_off, self.name, Severity.CAUTION, (c.channel,),
+            f"{c.channel}: only {dur:.1f} s on the ground (< {c.ground_min_s:g} s): zero not "
+            f"measured, the gauge's own zero is used; set offset_nm to correct it",
+            values=(Quantity("offset", 0.0, "N·m"), Quantity("ground_time", dur, "s")))]
+
+    def _give_up_waiting(self, now_ns: int) -> list[Event]:
+        """Live safety: if the dynamic pressure has told nothing about the held samples (it
+        covers none of them) for ``max_wait_q_s`` of stream time, detection starts without
+        a measured zero (the samples are detected, not dropped)."""
+        if not self._held:
+            return []
+        t_first = int(self._held[0][0][0])
+        if now_ns - t_first <= self.config.max_wait_q_s * 1e9:
+            return []
+        events = self._take_off(t_first)
+        events[-1:] = [Event(
+            EventKind.ZERO_OFFSET, t_first, self.name, Severity.CAUTION, (self.config.channel,),
+            f"{self.config.channel}: no dynamic pressure for {self.config.max_wait_q_s:g} s: "
+            f"ground or air unknown, the gauge's own zero is used",
+            values=(Quantity("offset", 0.0, "N·m"),))] if events else []
+        return events + self._drain(final=False)
 
     def _flight_values(self, ctx: FlightContext, t_ns: int) -> tuple[Quantity, ...]:
         vals = []

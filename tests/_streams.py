@@ -5,8 +5,10 @@ from __future__ import annotations
 from telemetry_tools import Block, concat_blocks
 
 
-def rechunk(blocks, size):
-    """The same samples cut into blocks of ``size`` (per group), merged in time order."""
+def rechunk(blocks, size, lag_s=None):
+    """The same samples cut into blocks of ``size`` (per group; None: one block per
+    contiguous run), merged in time order; ``lag_s`` {group: s} delivers a group that much
+    later (another interleaving of the groups, as a slow telemetry link gives)."""
     out = []
     for group in sorted({b.group for b in blocks}):
         gb = [b for b in blocks if b.group == group]
@@ -27,4 +29,5 @@ def rechunk(blocks, size):
                 out.append(Block(group, seq, piece.t0_ns, piece.rate_hz, piece.channels,
                                  piece.data))
                 seq += 1
-    return sorted(out, key=lambda b: (b.t0_ns, b.group))
+    lag = {g: int(v * 1e9) for g, v in (lag_s or {}).items()}
+    return sorted(out, key=lambda b: (b.t0_ns + lag.get(b.group, 0), b.group))

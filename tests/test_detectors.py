@@ -69,10 +69,27 @@ def test_calibration_offset_is_reported_as_such_not_as_a_crossing(flight_a):
 
 
 def test_offset_given_in_the_config_is_used(flight_a):
+    """The configured zero replaces the ground reading: 35 N·m (the gauge's true offset,
+    measured on the ground as 34.99) gives the same crossings as the measured zero; -80 N·m
+    moves every crossing by the time the load takes to change by 115 N·m."""
     sim, blocks = flight_a
-    cfg = PipelineConfig(zero_crossing=(ZeroCrossingConfig(offset_nm=35.0),))
-    events = Pipeline(sim.registry, cfg).run(blocks)
-    assert not kinds(events, "zero_offset") and len(kinds(events, "zero_crossing")) == 5
+
+    def crossings(offset):
+        cfg = PipelineConfig(zero_crossing=(ZeroCrossingConfig(offset_nm=offset),))
+        ev = Pipeline(sim.registry, cfg).run(blocks)
+        return ev, np.array([e.t_ns for e in kinds(ev, "zero_crossing")]) / 1e9
+
+    auto = np.array([e.t_ns for e in kinds(Pipeline(sim.registry).run(blocks),
+                                            "zero_crossing")]) / 1e9
+    ev, t35 = crossings(35.0)
+    assert not kinds(ev, "zero_offset") and len(t35) == len(auto) == 5
+    assert np.max(np.abs(t35 - auto)) < 0.01
+    assert all(e.value("offset").value == 35.0 for e in kinds(ev, "zero_crossing"))
+    ev, t80 = crossings(-80.0)
+    rates = np.array([e.value("rate").value for e in kinds(ev, "zero_crossing")])
+    assert len(t80) == 5
+    # a zero 115 N·m lower is reached earlier on a rising load, later on a falling one
+    assert np.all(np.abs(t80 - auto) > 0.05) and np.all(np.sign(auto - t80) == np.sign(rates))
 
 
 def test_lco_detected_near_zero_hinge_moment_only(flight_b):
@@ -121,6 +138,18 @@ def test_pipeline_is_chunk_invariant(flight_b):
     short = [b for b in win if b.t0_ns < t0 + 8e9]
     ref_short = signature(Pipeline(sim.registry).run(short))
     assert signature(Pipeline(sim.registry).run(rechunk(short, 1))) == ref_short
+
+
+def test_whole_flight_is_chunk_and_interleaving_invariant(flight_a):
+    """Flight (a) from the ground run through take-off, crossings, sweeps and raps: the
+    simulator's blocks, 37-sample blocks, each group in one block, and the flight-data
+    group arriving 3 s late give the same events (zero offset included)."""
+    sim, blocks = flight_a
+    ref = signature(Pipeline(sim.registry).run(blocks))
+    got = {k for k, *_ in ref}
+    assert {"zero_offset", "zero_crossing", "zero_band_enter", "zero_band_exit"} <= got
+    for size, lag in ((37, None), (None, None), (None, {"flight": 3.0}), (37, {"fast": 3.0})):
+        assert signature(Pipeline(sim.registry).run(rechunk(blocks, size, lag))) == ref, (size, lag)
 
 
 def test_data_quality_is_chunk_invariant_and_counts_each_anomaly():
