@@ -127,17 +127,23 @@ class ExcitationLog:
     """Intervals where a known excitation (the FCS command channel) was active.
 
     Activity runs closer than ``merge_s`` are one excitation, whether they arrive in one
-    block or several, so the intervals do not depend on how the stream is cut. Bounded: the
-    last ``keep`` intervals.
+    block or several, so the intervals do not depend on how the stream is cut. Bounded in
+    time: intervals that ended more than ``keep_s`` before the previous call's latest are
+    dropped (longer than any detector looks back); the intervals of one block are all kept
+    until the next, so a whole flight in one block sees every excitation.
     """
 
-    def __init__(self, merge_s: float = 0.2, keep: int = 50):
+    def __init__(self, merge_s: float = 0.2, keep_s: float = 600.0):
         self.merge_ns = int(merge_s * 1e9)
-        self.keep = keep
+        self.keep_ns = int(keep_s * 1e9)
         self.intervals: list[list[int]] = []  # [start, end] (ns), time order
 
     def note(self, t_ns: np.ndarray, command: np.ndarray) -> None:
         """Record the samples where ``command`` is non-zero."""
+        if self.intervals:
+            horizon = self.intervals[-1][1] - self.keep_ns
+            while self.intervals and self.intervals[0][1] < horizon:
+                self.intervals.pop(0)
         on = np.abs(np.nan_to_num(np.asarray(command, dtype=float))) > 1e-6
         if not on.any():
             return
@@ -148,7 +154,6 @@ class ExcitationLog:
                 self.intervals[-1][1] = max(self.intervals[-1][1], t_off)
             else:
                 self.intervals.append([t_on, t_off])
-        del self.intervals[:-self.keep]
 
     def overlaps(self, t0_ns: int, t1_ns: int, ringdown_s: float) -> bool:
         """Whether an excitation, or its ``ringdown_s`` after it, touches [t0, t1]."""

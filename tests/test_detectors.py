@@ -343,3 +343,32 @@ def test_lco_onset_waits_only_for_a_hinge_moment_that_is_published():
     assert at is not None and at - declared <= 0.55e9
     (on, at), = _emitted_when(Pipeline(reg), stopped, "lco_onset")
     assert at is None  # replay: held for the gauge up to the end of this 10 s stream
+
+
+def test_forced_response_to_many_dwells_is_never_an_lco_in_any_blocking():
+    """60 FCS dwells at 10 Hz (1 s each, 2.5 s apart) with a 0.3 g forced response: no
+    LCO, whether the 150 s arrive in 50 ms blocks or as one block (the excitation log keeps
+    every interval of a block, however many)."""
+    rate = 2000.0
+    rng = np.random.default_rng(11)
+    t = np.arange(int(150 * rate)) / rate
+    cmd = np.zeros_like(t)
+    acc = 0.005 * rng.standard_normal(len(t))
+    for k in range(60):
+        on = (t >= 1.0 + 2.5 * k) & (t < 2.0 + 2.5 * k)
+        cmd[on] = np.sin(2 * np.pi * 10 * t[on])
+        acc[on] += 0.3 * np.sin(2 * np.pi * 10 * t[on])
+    x = np.column_stack([acc, cmd])
+    from telemetry_tools.lco_detector import LcoDetector
+
+    for per in (100, len(t)):
+        det = LcoDetector(acceleration_channels=("accel_g",))
+        ev = []
+        for k, i in enumerate(range(0, len(t), per)):
+            ev += det.process(Block("fast", k, int(i * 1e9 / rate), rate,
+                                    ("accel_g", "excitation_cmd_deg"), x[i:i + per]), None)
+        assert kinds(ev + det.finish(), "lco_onset") == [], per
+    # the same response without the command on the stream is an LCO each time
+    det = LcoDetector(acceleration_channels=("accel_g",))
+    ev = det.process(Block("fast", 0, 0, rate, ("accel_g",), acc[:, None]), None) + det.finish()
+    assert len(kinds(ev, "lco_onset")) >= 50
