@@ -14,10 +14,14 @@ arrive. Two estimators run on the decimated stream:
 
 Nothing is carried across a data gap or a masked sample: the filter restarts, the window
 empties and an estimate needs ``window_s`` of new data. Estimates are grouped by test point
-(the dynamic pressure stays within ``test_point_q_tolerance`` of the first estimate's); the
-first estimate of each mode at a test point is its baseline unless the configuration gives
-one. Events: ``modal_estimate`` (each estimate), ``frequency_shift`` and ``damping_drop``
-(beyond the limits, and beyond twice the combined uncertainty), and, for a configured
+(the dynamic pressure stays within ``test_point_q_tolerance`` of the first estimate's). Each
+estimate is compared with two baselines, unless the configuration gives one: the first
+estimate of the mode at this test point (a change while the condition is held), and the
+flight baseline, the most certain estimate of the first test point where the mode was
+found (a trend from point to point in an envelope expansion, which a per-point baseline
+would hide). Events: ``modal_estimate`` (each estimate), ``frequency_shift`` and
+``damping_drop`` (beyond the limits, and beyond twice the combined uncertainty; once per
+test point, baseline and mode), and, for a configured
 ``flutter_pair``, ``flutter_margin`` at the end of each test point: the Zimmerman-Weissenburger
 margin, and the dynamic pressure at which its quadratic trend over the test points reaches
 zero.
@@ -143,7 +147,10 @@ class ModalEstimate:
 
     ``method`` is ``"ambient"`` (window ending at ``t_ns``) or ``"decay"`` (free decay
     starting at ``t_ns``); ``dynamic_pressure_pa`` and ``mach`` are the flight condition at
-    ``t_ns`` (NaN when the stream does not carry them).
+    ``t_ns`` (NaN when the stream does not carry them). ``sigma_*`` are the fit's own
+    standard uncertainties (the inverse Fisher information of the likelihood fit for ambient
+    windows, the Cramér-Rao bound for decays); ``sigma_*_au`` are Au's uncertainty law for
+    the same window (ambient only, NaN for decays), for comparison and test planning.
     """
 
     mode: str
@@ -158,6 +165,8 @@ class ModalEstimate:
     dynamic_pressure_pa: float = math.nan
     mach: float = math.nan
     test_point: int = -1
+    sigma_frequency_au_hz: float = math.nan
+    sigma_damping_au: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -212,6 +221,7 @@ class ModalTracker:
         self._tp: _TestPoint | None = None
         self._n_tp = 0
         self._latest: dict[str, ModalEstimate] = {}
+        self._flight_base: dict[str, ModalEstimate] = {}  # best of the first test point
         self._history: deque = deque(maxlen=2000)
         self._margins: deque = deque(maxlen=50)
         self.n_restarts = 0
@@ -407,7 +417,9 @@ class ModalTracker:
                 continue  # on the band's edge: a neighbour's skirt, not this mode
             found.append(ModalEstimate(m.name, t1, "ambient", fit.frequency_hz,
                                        fit.damping_ratio, fit.sigma_frequency_hz,
-                                       fit.sigma_damping_ratio, self._chans[j], c.window_s))
+                                       fit.sigma_damping_ratio, self._chans[j], c.window_s,
+                                       sigma_frequency_au_hz=fit.sigma_frequency_au_hz,
+                                       sigma_damping_au=fit.sigma_damping_au))
         if found:
             self._book(found, t0, t1)
 
@@ -483,52 +495,66 @@ class ModalTracker:
                 Quantity("damping_ratio", e.damping_ratio, "1", e.sigma_damping_ratio),
                 Quantity("q", e.dynamic_pressure_pa, "Pa"), Quantity("mach", e.mach, "1"),
                 Quantity("duration", e.duration_s, "s"))
+        if e.method == "ambient":
+            vals += (Quantity("frequency_sigma_au", e.sigma_frequency_au_hz, "Hz"),
+                     Quantity("damping_ratio_sigma_au", e.sigma_damping_au, "1"))
         return Event(EventKind.MODAL_ESTIMATE, e.t_ns, self.name, Severity.INFO, (e.channel,),
                      f"{e.mode}: {e.frequency_hz:.2f} ± {e.sigma_frequency_hz:.2f} Hz, "
                      f"damping {100 * e.damping_ratio:.1f} ± {100 * e.sigma_damping_ratio:.1f} % "
                      f"({e.method}, test point {e.test_point})", values=vals)
 
     def _check(self, tp: _TestPoint, e: ModalEstimate) -> list[Event]:
-        c = self.config
-        m = next(m for m in c.modes if m.name == e.mode)
-        base = tp.baseline.get(e.mode)
+        m = next(m for m in self.config.modes if m.name == e.mode)
         if m.baseline_frequency_hz is not None or m.baseline_damping is not None:
             base_f = m.baseline_frequency_hz if m.baseline_frequency_hz is not None else math.nan
             base_z = m.baseline_damping if m.baseline_damping is not None else math.nan
-            s_bf = s_bz = 0.0
-        elif base is None:
-            tp.baseline[e.mode] = e
-            base_f, base_z, s_bf, s_bz = e.frequency_hz, e.damping_ratio, 0.0, 0.0
-            base = e
-        else:
-            base_f, base_z = base.frequency_hz, base.damping_ratio
-            s_bf, s_bz = base.sigma_frequency_hz, base.sigma_damping_ratio
+            return self._compare(tp, e, base_f, base_z, 0.0, 0.0, "the configured baseline",
+                                 "config")
+        base = tp.baseline.get(e.mode)
+        if base is None:
+            tp.baseline[e.mode] = base = e
+        events = self._compare(tp, e, base.frequency_hz, base.damping_ratio,
+                               base.sigma_frequency_hz, base.sigma_damping_ratio,
+                               "the test point's baseline", "point")
+        fb = self._flight_base.get(e.mode)
+        if fb is not None and fb.test_point != tp.index:
+            events += self._compare(tp, e, fb.frequency_hz, fb.damping_ratio,
+                                    fb.sigma_frequency_hz, fb.sigma_damping_ratio,
+                                    f"the flight baseline (test point {fb.test_point})", "flight")
+        return events
+
+    def _compare(self, tp: _TestPoint, e: ModalEstimate, base_f: float, base_z: float,
+                 s_bf: float, s_bz: float, what: str, key: str) -> list[Event]:
+        c = self.config
         events = []
         vals = (Quantity("frequency", e.frequency_hz, "Hz", e.sigma_frequency_hz),
                 Quantity("damping_ratio", e.damping_ratio, "1", e.sigma_damping_ratio),
-                Quantity("baseline_frequency", base_f, "Hz"),
-                Quantity("baseline_damping_ratio", base_z, "1"),
+                Quantity("baseline_frequency", base_f, "Hz", s_bf),
+                Quantity("baseline_damping_ratio", base_z, "1", s_bz),
                 Quantity("q", e.dynamic_pressure_pa, "Pa"))
         df = e.frequency_hz - base_f
         if (math.isfinite(df) and abs(df) > c.frequency_shift_limit * base_f
                 and abs(df) > 2 * math.hypot(e.sigma_frequency_hz, s_bf)
-                and ("shift", e.mode) not in tp.latched):
-            tp.latched.add(("shift", e.mode))
+                and ("shift", key, e.mode) not in tp.latched):
+            tp.latched.add(("shift", key, e.mode))
             events.append(Event(EventKind.FREQUENCY_SHIFT, e.t_ns, self.name, Severity.CAUTION,
                                 (e.channel,), f"{e.mode}: frequency {e.frequency_hz:.2f} Hz, "
-                                f"{100 * df / base_f:+.1f} % from the baseline {base_f:.2f} Hz",
+                                f"{100 * df / base_f:+.1f} % from {what} {base_f:.2f} Hz",
                                 values=vals))
         dz = base_z - e.damping_ratio
         low = e.damping_ratio < c.min_damping
         drop = (math.isfinite(dz) and dz > c.damping_drop_limit * base_z
                 and dz > 2 * math.hypot(e.sigma_damping_ratio, s_bz))
-        if (low or drop) and ("damping", e.mode) not in tp.latched:
-            tp.latched.add(("damping", e.mode))
-            why = (f"below the minimum {100 * c.min_damping:.1f} %" if low else
-                   f"{100 * dz / base_z:.0f} % below the baseline {100 * base_z:.1f} %")
-            events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name,
-                                Severity.WARNING if low else Severity.CAUTION, (e.channel,),
-                                f"{e.mode}: damping {100 * e.damping_ratio:.1f} % {why}",
+        if low and ("minimum", e.mode) not in tp.latched:
+            tp.latched.add(("minimum", e.mode))
+            events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.WARNING,
+                                (e.channel,), f"{e.mode}: damping {100 * e.damping_ratio:.1f} % "
+                                f"below the minimum {100 * c.min_damping:.1f} %", values=vals))
+        elif drop and not low and ("damping", key, e.mode) not in tp.latched:
+            tp.latched.add(("damping", key, e.mode))
+            events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.CAUTION,
+                                (e.channel,), f"{e.mode}: damping {100 * e.damping_ratio:.1f} %, "
+                                f"{100 * dz / base_z:.0f} % below {what} {100 * base_z:.1f} %",
                                 values=vals))
         return events
 
@@ -536,7 +562,11 @@ class ModalTracker:
         """The flutter margin of the test point just completed, and its trend."""
         tp, c = self._tp, self.config
         self._tp = None
-        if tp is None or c.flutter_pair is None:
+        if tp is None:
+            return None
+        for mode, best in tp.best.items():
+            self._flight_base.setdefault(mode, best)
+        if c.flutter_pair is None:
             return None
         fms = tp.margins + ([tp.ambient_margin] if tp.ambient_margin is not None else [])
         fms = [m for m in fms if math.isfinite(m[0]) and m[1] > 0]

@@ -13,6 +13,7 @@ from simulator import FlightSimulator, load_scenario
 from simulator.atmosphere import FT_TO_M, isa, tas_from_mach
 from simulator.flutter import modal_eigs
 from telemetry_tools import ConfigError
+from telemetry_tools.modal_id import au_uncertainty
 from telemetry_tools.modal_tracker import ModalTrackerConfig
 from telemetry_tools.pipeline import Pipeline, PipelineConfig
 
@@ -118,15 +119,40 @@ def test_ambient_estimates_in_turbulence_agree_with_the_model_within_their_uncer
         assert e.frequency_hz == pytest.approx(f0, rel=0.015)
         assert abs(e.damping_ratio - z0) < 3 * e.sigma_damping_ratio
         assert e.sigma_damping_ratio < 0.5 * max(z0, 0.01)
+        # Au's law for the same window is reported beside the fit's own sigma, its
+        # wide-band limit (a finite band and coloured forcing make the fit's larger)
+        s_f, s_z = au_uncertainty(e.frequency_hz, e.damping_ratio, e.duration_s)
+        assert (e.sigma_frequency_au_hz, e.sigma_damping_au) == pytest.approx((s_f, s_z), rel=1e-3)
+        assert 0.7 < e.sigma_damping_ratio / s_z < 3.0
 
 
-def test_damping_below_the_minimum_is_a_warning_at_the_last_test_point_only(turbulent):
+def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbulent):
+    """Envelope expansion in turbulence. The model's bending mode stiffens by 3.4, 6.6, 8.0
+    and 9.2 % from test point 1 and loses 17, 49, 68 and 86 % of its damping (0.8 % at the
+    last point). Against the flight baseline (test point 1): a frequency shift (limit 5 %)
+    exactly at points 3-5, damping drops (limit 40 %) at points 4 and 5 at least and never
+    at 2; the minimum-damping warning (1 %) at the last point only. Within a point the
+    condition is held, and nothing is raised against the point's own baseline."""
     sc, sim, _, p, events = turbulent
-    drops = [e for e in events if e.kind.value == "damping_drop"]
-    assert drops and all("below the minimum" in e.message for e in drops)
-    tp5 = sim.truth.test_point_windows[4]
-    assert all(tp5["t_start_ns"] <= e.t_ns <= tp5["t_end_ns"] for e in drops)
-    assert not [e for e in events if e.kind.value == "frequency_shift"]
+    truth = truth_modes(sc)
+    f1, z1 = truth[0][1]
+    assert [round(100 * (t[1][0] / f1 - 1), 1) for t in truth[1:]] == [3.4, 6.6, 8.0, 9.2]
+    windows = sim.truth.test_point_windows
+
+    def points(kind, text):
+        return {k + 1 for e in events if e.kind.value == kind and text in e.message
+                for k, w in enumerate(windows) if w["t_start_ns"] <= e.t_ns <= w["t_end_ns"]}
+
+    assert points("frequency_shift", "flight baseline") == {3, 4, 5}
+    drops = points("damping_drop", "flight baseline")
+    assert {4, 5} <= drops <= {3, 4, 5}
+    assert points("damping_drop", "below the minimum") == {5}
+    assert not [e for e in events if "test point's baseline" in e.message]
+    # each raised once per point, baseline and mode
+    keys = [(e.kind.value, e.message.split(",")[0], next(k for k, w in enumerate(windows)
+             if w["t_start_ns"] <= e.t_ns <= w["t_end_ns"]), "minimum" in e.message)
+            for e in events if e.kind.value in ("frequency_shift", "damping_drop")]
+    assert len(keys) == len(set(keys))
 
 
 def signature(tracker):
