@@ -186,6 +186,7 @@ def score_lco(quick: bool, lco: LcoConfig) -> list[dict]:
                     e = min(hits, key=lambda e: e.t_ns)
                     declared = e.t_ns + e.value("declared_after").value * 1e9
                     row["delay_s"] = (declared - t_ref) / 1e9
+                    row["delay_truth_s"] = (declared - iv["t_start_ns"]) / 1e9
                     row["delay_cycles"] = row["delay_s"] * f_local
                     row["freq_error"] = e.value("frequency").value / f_local - 1
                 rows.append(row)
@@ -330,8 +331,9 @@ def main(argv=None) -> None:
         if len(new):
             print(f"   {label}: detected {len(d)}/{len(sub)} (PoD {len(d) / len(sub):.2f}; "
                   f"{len(d) - len(new)} carried on from the previous test point); delay median {np.median(delays):.2f} s = {np.median(cyc):.1f} cycles "
-                  f"(max {delays.max():.2f} s); frequency error median {100 * np.median(ferr):.2f} % "
-                  f"(max {100 * ferr.max():.2f} %)")
+                  f"(max {delays.max():.2f} s); from the truth interval's start "
+                  f"{np.median([r['delay_truth_s'] for r in new]):.2f} s; frequency error median "
+                  f"{100 * np.median(ferr):.2f} % (max {100 * ferr.max():.2f} %)")
         for r in sub:
             if not r["detected"]:
                 print(f"     missed: {r['flight']}: {r['amplitude_g']:.3f} g, "

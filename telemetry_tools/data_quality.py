@@ -15,8 +15,7 @@ import numpy as np
 
 from ._dq_kernels import dq_block, new_state
 from .blocks import Block
-from .detector_base import config_from
-from .errors import ConfigError
+from .detector_base import config_from, require
 from .events import Event, EventKind, Quantity, Severity
 
 __all__ = ["DataQualityConfig", "DataQuality"]
@@ -56,20 +55,15 @@ class DataQualityConfig:
     nan_only: tuple = ("excitation_cmd_deg",)
 
     def __post_init__(self) -> None:
-        problems = []
-        if not self.stuck_s > 0:
-            problems.append(f"stuck_s={self.stuck_s} must be > 0 s")
-        if not self.spike_factor > 0:
-            problems.append(f"spike_factor={self.spike_factor} must be > 0")
-        if int(self.saturation_run) != self.saturation_run or self.saturation_run < 2:
-            problems.append(f"saturation_run={self.saturation_run} must be an integer >= 2")
-        if not self.gap_periods > 1:
-            problems.append(f"gap_periods={self.gap_periods} must be > 1 sample period")
-        for ch, v in dict(self.full_scale).items():
-            if not (isinstance(v, (int, float)) and v > 0):
-                problems.append(f"full_scale[{ch!r}]={v!r} must be a positive number")
-        if problems:
-            raise ConfigError("[data_quality]: " + "; ".join(problems))
+        require([
+            (self.stuck_s > 0, f"stuck_s={self.stuck_s} must be > 0 s"),
+            (self.spike_factor > 0, f"spike_factor={self.spike_factor} must be > 0"),
+            (int(self.saturation_run) == self.saturation_run and self.saturation_run >= 2,
+             f"saturation_run={self.saturation_run} must be an integer >= 2"),
+            (self.gap_periods > 1, f"gap_periods={self.gap_periods} must be > 1 sample period"),
+        ] + [(isinstance(v, (int, float)) and v > 0,
+              f"full_scale[{ch!r}]={v!r} must be a positive number")
+             for ch, v in dict(self.full_scale).items()])
         object.__setattr__(self, "nan_only", tuple(self.nan_only))
 
     @classmethod

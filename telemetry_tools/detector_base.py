@@ -54,6 +54,14 @@ def config_from(cls, data: Mapping | None, where: str):
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def require(checks) -> None:
+    """Raise one :class:`ConfigError` listing every ``(ok, message)`` that is not ok; the
+    messages carry the offending values (``config_from`` adds where they came from)."""
+    bad = [msg for ok, msg in checks if not ok]
+    if bad:
+        raise ConfigError("; ".join(bad))
+
+
 class StreamFilter:
     """An SOS filter over the columns of successive blocks, state carried between calls
     (started in steady state at the first sample, restarted by :meth:`reset`)."""

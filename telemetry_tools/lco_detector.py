@@ -43,7 +43,7 @@ from scipy import signal
 from ._lco_kernels import END_OF_DATA, GAP, GROWTH, INVALID, ONSET, STATE_KEYS, STOPPED, \
     lco_block, new_state
 from .blocks import Block
-from .detector_base import ExcitationLog, FlightContext, config_from
+from .detector_base import ExcitationLog, FlightContext, config_from, require
 from .events import Event, EventKind, Quantity, Severity
 
 __all__ = ["LcoConfig", "LcoDetector", "LcoState"]
@@ -51,9 +51,46 @@ __all__ = ["LcoConfig", "LcoDetector", "LcoState"]
 
 @dataclass(frozen=True)
 class LcoConfig:
-    """Parameters of :class:`LcoDetector` (see module docstring)."""
+    """Parameters of :class:`LcoDetector` (see module docstring).
 
-    channels: tuple[str, ...] | None = None  # None: every channel measuring acceleration
+    Attributes
+    ----------
+    channels : tuple of str, optional
+        Accelerometers watched; None: every channel of quantity ``acceleration``.
+    bands_hz : tuple of (float, float)
+        Band-pass bands (Hz), one track per channel and band.
+    k_sigma : float
+        Amplitude threshold in multiples of the background rms.
+    abs_limit_g : float
+        Amplitude above which an oscillation qualifies whatever the background (g).
+    min_amplitude_g : float
+        Never declared below this amplitude (g).
+    min_cycles : int
+        Cycles of the strict run (every period within ``freq_tolerance``). At 5 Hz, 8
+        cycles take 1.6 s: a detector that waits for them cannot declare sooner.
+    freq_tolerance : float
+        Strict run: each period, and the first half's mean against the second's.
+    period_tolerance, relaxed_cycles : float, int
+        Relaxed run: ``relaxed_cycles`` cycles, each period within ``period_tolerance``.
+    envelope_cv : float
+        Largest coefficient of variation of the cycle peaks of an LCO.
+    background_s : float
+        Memory of the background minimum tracker (1 s segments).
+    excitation_channel, excitation_ringdown_s : str, float
+        The FCS command; nothing is declared while it is active or this long after it.
+    gap_bridge_s : float
+        Longest hole (gap or masked samples) that keeps the run of cycles.
+    end_cycles, end_fraction : int, float
+        An LCO ends after this many cycles below this fraction of its amplitude (or off
+        its frequency).
+    growth_factor : float
+        ``lco_growth`` each time the peak grows by this factor; a strict run growing
+        every cycle by this much overall is a divergent oscillation.
+    filter_order : int
+        Order of the Butterworth band-pass (even).
+    """
+
+    channels: tuple[str, ...] | None = None
     bands_hz: tuple[tuple[float, float], ...] = ((4.0, 40.0),)
     k_sigma: float = 6.0
     abs_limit_g: float = 0.5
@@ -80,11 +117,27 @@ class LcoConfig:
         object.__setattr__(self, "bands_hz", bands)
         if self.channels is not None:
             object.__setattr__(self, "channels", tuple(self.channels))
-        if self.min_cycles < 3:
-            raise ValueError(f"min_cycles={self.min_cycles} must be >= 3")
-        if self.relaxed_cycles < self.min_cycles:
-            raise ValueError(f"relaxed_cycles={self.relaxed_cycles} must be >= min_cycles="
-                             f"{self.min_cycles}")
+        require([
+            (self.min_cycles >= 3, f"min_cycles={self.min_cycles} must be >= 3"),
+            (self.relaxed_cycles >= self.min_cycles,
+             f"relaxed_cycles={self.relaxed_cycles} must be >= min_cycles={self.min_cycles}"),
+            (self.k_sigma > 0, f"k_sigma={self.k_sigma} must be > 0"),
+            (self.abs_limit_g > 0, f"abs_limit_g={self.abs_limit_g} must be > 0 g"),
+            (self.min_amplitude_g >= 0, f"min_amplitude_g={self.min_amplitude_g} must be >= 0 g"),
+            (0 < self.freq_tolerance < 0.5, f"freq_tolerance={self.freq_tolerance} must be in (0, 0.5)"),
+            (0 < self.period_tolerance < 0.5,
+             f"period_tolerance={self.period_tolerance} must be in (0, 0.5)"),
+            (self.envelope_cv > 0, f"envelope_cv={self.envelope_cv} must be > 0"),
+            (self.background_s >= 1, f"background_s={self.background_s} must be >= 1 s"),
+            (self.excitation_ringdown_s >= 0,
+             f"excitation_ringdown_s={self.excitation_ringdown_s} must be >= 0 s"),
+            (self.gap_bridge_s >= 0, f"gap_bridge_s={self.gap_bridge_s} must be >= 0 s"),
+            (self.end_cycles >= 1, f"end_cycles={self.end_cycles} must be >= 1"),
+            (0 < self.end_fraction < 1, f"end_fraction={self.end_fraction} must be in (0, 1)"),
+            (self.growth_factor > 1, f"growth_factor={self.growth_factor} must be > 1"),
+            (self.filter_order >= 2 and self.filter_order % 2 == 0,
+             f"filter_order={self.filter_order} must be even and >= 2 (a band-pass)"),
+        ])
 
     @classmethod
     def from_dict(cls, data) -> "LcoConfig":

@@ -26,7 +26,7 @@ from ._zc_kernels import (CROSSING, ENTER, F_PREV_Y, I_BAND_T0, I_H_HEAD, I_H_N,
                           I_R_N, I_SIDE, F_PEND_RATE, fit_crossing, new_state, ring_rate,
                           zc_block)
 from .blocks import Block
-from .detector_base import FLIGHT_KEYS, FlightContext, StreamFilter, config_from
+from .detector_base import FLIGHT_KEYS, FlightContext, StreamFilter, config_from, require
 from .events import Event, EventKind, Quantity, Severity
 
 __all__ = ["ZeroCrossingConfig", "ZeroCrossingDetector", "Guidance"]
@@ -86,6 +86,25 @@ class ZeroCrossingConfig:
     fit_band: tuple[float, float] = (0.25, 1.0)
     fit_window_s: float = 60.0
     max_wait_q_s: float = 120.0
+
+    def __post_init__(self) -> None:
+        lo, hi = self.fit_band
+        require([
+            (self.limit_load_nm > 0, f"limit_load_nm={self.limit_load_nm} must be > 0 N·m"),
+            (0 < self.band_fraction < 1, f"band_fraction={self.band_fraction} must be in (0, 1)"),
+            (self.band_nm is None or self.band_nm > 0, f"band_nm={self.band_nm} must be > 0 N·m"),
+            (self.smoothing_hz > 0, f"smoothing_hz={self.smoothing_hz} must be > 0 Hz"),
+            (self.hysteresis_nm is None or self.hysteresis_nm >= 0,
+             f"hysteresis_nm={self.hysteresis_nm} must be >= 0 N·m"),
+            (self.ground_q_pa > 0, f"ground_q_pa={self.ground_q_pa} must be > 0 Pa"),
+            (self.ground_min_s >= 0, f"ground_min_s={self.ground_min_s} must be >= 0 s"),
+            (self.surface_mode_hz > 0, f"surface_mode_hz={self.surface_mode_hz} must be > 0 Hz"),
+            (self.min_cycles > 0, f"min_cycles={self.min_cycles} must be > 0"),
+            (self.rate_window_s > 0, f"rate_window_s={self.rate_window_s} must be > 0 s"),
+            (0 <= lo < hi, f"fit_band={self.fit_band} must have 0 <= low < high"),
+            (self.fit_window_s > 0, f"fit_window_s={self.fit_window_s} must be > 0 s"),
+            (self.max_wait_q_s > 0, f"max_wait_q_s={self.max_wait_q_s} must be > 0 s"),
+        ])
 
     @classmethod
     def from_dict(cls, data) -> "ZeroCrossingConfig":

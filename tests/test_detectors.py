@@ -203,6 +203,16 @@ def test_saturation_is_a_flat_top_of_a_moving_signal_not_a_quantised_sensor_at_r
         DataQualityConfig(saturation_run=1)
 
 
+def test_bad_detector_config_values_name_the_key_and_value():
+    with pytest.raises(ConfigError, match=r"\[lco\]: k_sigma=-1 must be > 0; "
+                                          r"filter_order=3 must be even"):
+        PipelineConfig.from_dict({"lco": {"k_sigma": -1, "filter_order": 3}})
+    with pytest.raises(ConfigError, match=r"\[zero_crossing\]: band_fraction=2 must be in"):
+        PipelineConfig.from_dict({"zero_crossing": [{"band_fraction": 2}]})
+    with pytest.raises(ConfigError, match=r"\[data_quality\]: saturation_run=0 must be"):
+        PipelineConfig.from_dict({"data_quality": {"saturation_run": 0}})
+
+
 def test_unknown_detector_config_keys_are_rejected():
     with pytest.raises(ConfigError, match=r"\[lco\]: unknown key\(s\) \['sensitivity'\]"):
         PipelineConfig.from_dict({"lco": {"sensitivity": 3}})
