@@ -1,7 +1,7 @@
 """Detector throughput: 32 channels at 2 kHz through the full detector set, as a multiple of
 real time on one core, beside a bare band-pass filter of the same samples.
 
-    python benchmarks/bench_throughput.py [--block-s 0.05 0.2] [--seconds 144]
+    python benchmarks/bench_throughput.py [--block-s 0.05 0.2] [--seconds 144] [--cpu 0]
 
 The stream is built from scenario (b) (the wind-up turns with an LCO): its 2 kHz group is
 widened to 32 channels (4 hinge-moment gauges, 20 accelerometers, 4 surface positions, the
@@ -16,15 +16,21 @@ the floor under any detector that filters its input.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
-import numpy as np
-from scipy import signal
+# one core: no BLAS or numba worker threads (set before numpy is imported), and the process
+# pinned to one CPU in main()
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from simulator import FlightSimulator, load_scenario
-from telemetry_tools import Block, ChannelRegistry, ChannelSpec, concat_blocks
-from telemetry_tools.modal_tracker import ModalTrackerConfig
-from telemetry_tools.pipeline import Pipeline, PipelineConfig
+import numpy as np  # noqa: E402
+from scipy import signal  # noqa: E402
+
+from simulator import FlightSimulator, load_scenario  # noqa: E402
+from telemetry_tools import Block, ChannelRegistry, ChannelSpec, concat_blocks  # noqa: E402
+from telemetry_tools.modal_tracker import ModalTrackerConfig  # noqa: E402
+from telemetry_tools.pipeline import Pipeline, PipelineConfig  # noqa: E402
 
 MODAL = {"modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 13.5},
                    {"name": "rotation", "f_lo_hz": 20.0, "f_hi_hz": 32.0}],
@@ -110,7 +116,10 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=144.0)
     ap.add_argument("--block-s", type=float, nargs="+", default=[0.05, 0.2])
+    ap.add_argument("--cpu", type=int, default=0, help="CPU to pin the process to")
     args = ap.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {args.cpu})
     warm_reg, warm_blocks, _ = wide_stream(20.0, 0.05)
     run(warm_reg, warm_blocks)  # compile the kernels, warm the caches
     print("32 channels at 2 kHz, full detector set, one process on one core")
