@@ -93,8 +93,12 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     md = 0.5 * (a0 + a1 + a2 + a3 - max(max(a0, a1), max(a2, a3))
                                 - min(min(a0, a1), min(a2, a3)))
                     rng = cur_max[j] - cur_min[j]
-                    # a flat recent past (a stuck run just ended) gives no scale to judge by
-                    if rng > 0.0 and abs(v - md) > spike_factor * rng and not stuck:
+                    # a flat recent past (a stuck run just ended) gives no scale to judge by;
+                    # on a quantised sensor the range is at least 4 codes (a signal moving
+                    # by one code at rest is not a scale for its first real movement)
+                    rng = max(rng, 4.0 * quantum[j])
+                    if rng > 0.0 and rng < np.inf and abs(v - md) > spike_factor * rng \
+                            and not stuck:
                         m_spike[i, j] = True
                 # saturation
                 if np.isnan(fs):

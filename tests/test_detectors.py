@@ -382,3 +382,17 @@ def test_forced_response_to_many_dwells_is_never_an_lco_in_any_blocking():
     det = LcoDetector(acceleration_channels=("accel_g",))
     ev = det.process(Block("fast", 0, 0, rate, ("accel_g",), acc[:, None]), None) + det.finish()
     assert len(kinds(ev, "lco_onset")) >= 50
+
+
+def test_spike_on_a_quantised_sensor_at_rest_needs_more_than_a_few_codes():
+    """At rest a quantised sensor toggles between two codes; a load that moves it by 6 codes is
+    not a spike, a bit error of 100 codes is (a range of one or two codes is no scale)."""
+    rng = np.random.default_rng(12)
+    lsb = 0.002
+    x = np.round(0.25 * rng.standard_normal(4000)) * lsb
+    x[2000:] += 6 * lsb        # a real step of 6 codes
+    x[3000] += 100 * lsb       # a bit error
+    dq = DataQuality()
+    ev = dq.process(Block("fast", 0, 0, 2000.0, ("a_g",), x[:, None])) + dq.finish()
+    spikes = kinds(ev, "spike")
+    assert [e.t_ns for e in spikes] == [3000 * 500000]
