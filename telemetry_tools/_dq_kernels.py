@@ -96,8 +96,7 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     # a flat recent past (a stuck run just ended) gives no scale to judge by;
                     # on a quantised sensor the range is at least 4 codes (a signal moving
                     # by one code at rest is not a scale for its first real movement)
-                    rng = max(rng, 4.0 * quantum[j])
-                    if rng > 0.0 and rng < np.inf and abs(v - md) > spike_factor * rng \
+                    if rng > 0.0 and abs(v - md) > spike_factor * max(rng, 4.0 * quantum[j]) \
                             and not stuck:
                         m_spike[i, j] = True
                 # saturation
