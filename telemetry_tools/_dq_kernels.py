@@ -75,6 +75,7 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                 m_nan[i, j] = True
             if chk:
                 # stuck: the n_stuck-th identical value in a row
+                ends_stuck = v != run_value[j] and run_len[j] >= n_stuck
                 if v == run_value[j]:
                     run_len[j] += 1
                 else:
@@ -93,11 +94,12 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     md = 0.5 * (a0 + a1 + a2 + a3 - max(max(a0, a1), max(a2, a3))
                                 - min(min(a0, a1), min(a2, a3)))
                     rng = cur_max[j] - cur_min[j]
-                    # a flat recent past (a stuck run just ended) gives no scale to judge by;
                     # on a quantised sensor the range is at least 4 codes (a signal moving
-                    # by one code at rest is not a scale for its first real movement)
-                    if rng > 0.0 and abs(v - md) > spike_factor * max(rng, 4.0 * quantum[j]) \
-                            and not stuck:
+                    # by one code at rest is not a scale for its first real movement); the
+                    # end of a stuck run is the sensor coming back, not a spike
+                    scale = max(rng, 4.0 * quantum[j])
+                    if abs(v - md) > spike_factor * scale and scale < np.inf \
+                            and not stuck and not ends_stuck:
                         m_spike[i, j] = True
                 # saturation
                 if np.isnan(fs):
