@@ -72,6 +72,9 @@ class LcoConfig:
         Strict run: each period, and the first half's mean against the second's.
     period_tolerance, relaxed_cycles : float, int
         Relaxed run: ``relaxed_cycles`` cycles, each period within ``period_tolerance``.
+        10 and 8 %: no false alarm over two independent 10 h LCO-free sets while every
+        LCO of the detection set is found (8 cycles at 8 %: 0.2 false alarms per hour; 12:
+        one short 10-cycle LCO missed); see ``benchmarks/bench_detection.py``.
     envelope_cv : float
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
@@ -98,7 +101,7 @@ class LcoConfig:
     min_cycles: int = 8
     freq_tolerance: float = 0.02
     period_tolerance: float = 0.08
-    relaxed_cycles: int = 12
+    relaxed_cycles: int = 10
     envelope_cv: float = 0.12
     background_s: float = 20.0
     excitation_channel: str = "excitation_cmd_deg"
