@@ -326,7 +326,8 @@ def fit_decay(x: np.ndarray, fs: float, f_guess: float | None = None) -> DecayFi
                     float(math.sqrt(max(cov[2, 2], 0))), float(math.sqrt(s2)))
 
 
-def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None) -> list[DecayFit | None]:
+def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None,
+                    noise: np.ndarray | None = None) -> list[DecayFit | None]:
     """Fit damped sines, one per mode and common to every channel, to a free decay.
 
     Variable projection: the frequencies and damping ratios are the nonlinear unknowns;
@@ -342,6 +343,11 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None) -> list[De
         Starting values, one per mode (for example the latest ambient estimates).
     bands_hz : sequence of (float, float), optional
         Frequency limits per mode (default: 0.7-1.4 times the guess).
+    noise : array, (samples, channels), optional
+        Response of the same channels just before the excitation (ambient). In turbulence
+        the noise under a decay is the modes' own random response, part of which the fit
+        absorbs, so the residual understates it; its level near each mode is then taken
+        from this record (periodograms of the decay's length, averaged), when larger.
 
     Returns
     -------
@@ -350,7 +356,7 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None) -> list[De
         Standard deviations: the Cramér–Rao bound of the projected problem, with the
         residual's spectral level near each mode as the noise level (the residual is rarely
         white: turbulence goes on exciting the modes during a decay; for white noise this
-        is the residual variance). ``amplitude`` is on the channel where the mode is largest
+        is the residual variance), or that of ``noise`` if larger. ``amplitude`` is on the channel where the mode is largest
         (the unit of ``x``).
     """
     x = np.asarray(x, dtype=float)
@@ -400,6 +406,15 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None) -> list[De
     nfft = 1 << int(math.ceil(math.log2(4 * n)))
     per = np.mean(np.abs(np.fft.rfft(R - R.mean(axis=0), nfft, axis=0)) ** 2, axis=1) / n
     fr = np.fft.rfftfreq(nfft, 1 / fs)
+    per_amb = None
+    if noise is not None:
+        z_ = np.asarray(noise, dtype=float).reshape(len(noise), -1)
+        if z_.shape[1] == n_ch and len(z_) >= n:
+            z_ = z_ / scale
+            segs = [z_[i:i + n] - z_[i:i + n].mean(axis=0) for i in range(0, len(z_) - n + 1,
+                                                                            max(n // 2, 1))]
+            per_amb = np.mean([np.mean(np.abs(np.fft.rfft(g, nfft, axis=0)) ** 2, axis=1) / n
+                               for g in segs], axis=0)
     out: list[DecayFit | None] = []
     for k in range(m):
         f, z = res.x[2 * k], res.x[2 * k + 1]
@@ -409,6 +424,8 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None) -> list[De
         half = max(2.0 * z * f, 2.0 * fs / n)
         near = (fr >= f - half) & (fr <= f + half)
         s2k = max(s2, float(np.mean(per[near]))) if near.any() else s2
+        if per_amb is not None and near.any():
+            s2k = max(s2k, float(np.mean(per_amb[near])))
         sf = math.sqrt(max(cov[2 * k, 2 * k] * s2k, 0))
         sz = math.sqrt(max(cov[2 * k + 1, 2 * k + 1] * s2k, 0))
         j = int(np.argmax(amp))

@@ -90,6 +90,11 @@ class ModalTrackerConfig:
         Damping ratio below which a ``damping_drop`` warning is raised whatever the baseline.
     flutter_pair : tuple of two mode names, optional
         The coupled modes whose Zimmerman-Weissenburger margin is trended.
+    decay_noise_s : float
+        Ambient data before an excitation (up to this long, clear of earlier excitations
+        and their ring-down, at least ``decay_s``) whose spectral level near
+        each mode is the noise level of the decay's Cramér-Rao bound, when larger than the
+        residual's (see :func:`~telemetry_tools.modal_id.fit_decay_modes`).
     """
 
     modes: tuple = ()
@@ -106,6 +111,7 @@ class ModalTrackerConfig:
     excitation_ringdown_s: float = 3.0
     decay_delay_s: float = 0.05
     decay_s: float = 3.0
+    decay_noise_s: float = 15.0
     test_point_q_tolerance: float = 0.05
     frequency_shift_limit: float = 0.05
     damping_drop_limit: float = 0.4
@@ -337,7 +343,8 @@ class ModalTracker:
                 if tk >= due:
                     self._due(tk)
                     due = self._next_due()
-        keep = int(round(max(self.config.window_s, self.config.decay_s + 1.0)
+        keep = int(round(max(self.config.window_s,
+                             self.config.decay_noise_s + self.config.decay_s + 2.0)
                          * self.config.rate_hz)) + 1
         while self._n_buf - len(self._buf_t[0]) >= keep:
             self._n_buf -= len(self._buf_t.popleft())
@@ -437,8 +444,17 @@ class ModalTracker:
             prev = self._latest.get(m.name)
             guesses.append((prev.frequency_hz, prev.damping_ratio) if prev is not None
                            else (0.5 * (m.f_lo_hz + m.f_hi_hz), 0.05))
+        # the ambient response just before the excitation: the noise level under the decay
+        noise = None
+        ring = int(c.excitation_ringdown_s * 1e9)
+        n0 = max([a - int(c.decay_noise_s * 1e9)]
+                 + [b2 + ring + 1 for a2, b2 in self._excitation.intervals if a2 < a])
+        if a - n0 >= c.decay_s * 1e9:  # at least one decay's length of clean data
+            wn = self._window(n0, a - 1)
+            if wn is not None:
+                noise = wn[1]
         fits = fit_decay_modes(y, c.rate_hz, guesses,
-                               bands_hz=[(m.f_lo_hz, m.f_hi_hz) for m in c.modes])
+                               bands_hz=[(m.f_lo_hz, m.f_hi_hz) for m in c.modes], noise=noise)
         found = [ModalEstimate(m.name, t0, "decay", d.frequency_hz, d.damping_ratio,
                                d.sigma_frequency_hz, d.sigma_damping_ratio, self._chans[j],
                                c.decay_s)

@@ -150,3 +150,35 @@ def test_flutter_margin_trend_predicts_the_models_flutter_point(scale):
     roots = roots[np.isreal(roots)].real
     q_pred = roots[roots > qs[-1]].min()
     assert q_pred == pytest.approx(q_f, rel=0.05)
+
+
+def test_decay_bound_in_turbulence_uses_the_ambient_level_before_the_rap():
+    """A rap's decay (20x the ambient rms) on top of the same mode's random response, as in
+    flight in turbulence. The fit absorbs part of that response, so a bound from the
+    residual understates the scatter (by about 1.5x here); with the noise level taken from
+    the 15 s before the rap, the stated sigma matches the scatter of 100 seeded decays and
+    about 95 % fall within 2 sigma."""
+    from telemetry_tools.modal_id import fit_decay_modes
+
+    rng = np.random.default_rng(2024)
+    fs, f0, z0 = 100.0, 10.0, 0.03
+    w = 2 * math.pi * f0
+    t = np.arange(300) / fs
+    rows = []
+    for _ in range(100):
+        y = ambient_acceleration(rng, [(f0, z0, 1.0)], 18.0, fs=fs)
+        rap = 20 * np.std(y) * np.exp(-z0 * w * t) * np.cos(
+            w * math.sqrt(1 - z0 * z0) * t + rng.uniform(0, 2 * math.pi))
+        seg = (y[1500:1800] + rap)[:, None]
+        a = fit_decay_modes(seg, fs, [(1.02 * f0, 0.04)], bands_hz=[(7, 13)],
+                            noise=y[:1500, None])[0]
+        b = fit_decay_modes(seg, fs, [(1.02 * f0, 0.04)], bands_hz=[(7, 13)])[0]
+        rows.append((a.damping_ratio, a.sigma_damping_ratio, b.sigma_damping_ratio,
+                     a.frequency_hz))
+    z, s_amb, s_res, f = np.array(rows).T
+    spread = np.std(z - z0)
+    assert 0.8 < spread / np.mean(s_amb) < 1.25
+    assert spread / np.mean(s_res) > 1.25  # the residual alone understates it
+    assert np.mean(np.abs(z - z0) <= 2 * s_amb) >= 0.88
+    assert abs(np.mean(z) - z0) < 3 * spread / math.sqrt(len(z))
+    assert np.max(np.abs(f / f0 - 1)) < 0.015
