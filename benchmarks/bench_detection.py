@@ -242,7 +242,8 @@ def score_modal(n_seeds: int) -> dict:
             if e.mode != "bending":
                 continue
             rec = (e.frequency_hz / f0 - 1, (e.damping_ratio - z0) / e.sigma_damping_ratio,
-                   (e.frequency_hz - f0) / e.sigma_frequency_hz, e.damping_ratio / z0 - 1)
+                   (e.frequency_hz - f0) / e.sigma_frequency_hz, e.damping_ratio / z0 - 1,
+                   (e.damping_ratio - z0) / e.sigma_damping_au)
             (ours if e.method == "ambient" else decays).append(rec)
         # the peer on the last ambient window of each test point, with our refinement timed
         fast = [b for b in blocks if "accel_surface_tip_g" in b.channels]
@@ -359,11 +360,14 @@ def main(argv=None) -> None:
               f"(95th pct {100 * np.percentile(np.abs(amb[:, 0]), 95):.2f} %); damping error / "
               f"stated sigma: rms {np.sqrt(np.mean(amb[:, 1] ** 2)):.2f}, within 2 sigma "
               f"{np.mean(np.abs(amb[:, 1]) <= 2):.2f}; frequency error / sigma rms "
-              f"{np.sqrt(np.mean(amb[:, 2] ** 2)):.2f}")
+              f"{np.sqrt(np.mean(amb[:, 2] ** 2)):.2f}; damping within 2 sigma of Au's law "
+              f"{np.mean(np.abs(amb[:, 4]) <= 2):.2f}; |f error| <= 0.5 %: "
+              f"{np.mean(np.abs(amb[:, 0]) <= 0.005):.2f}")
     if len(dec):
         print(f"   decays, {len(dec)} estimates: |f error| median {100 * np.median(np.abs(dec[:, 0])):.2f} %; "
               f"damping error / sigma rms {np.sqrt(np.mean(dec[:, 1] ** 2)):.2f}, within 2 sigma "
-              f"{np.mean(np.abs(dec[:, 1]) <= 2):.2f}")
+              f"{np.mean(np.abs(dec[:, 1]) <= 2):.2f}; |f error| <= 0.5 %: "
+              f"{np.mean(np.abs(dec[:, 0]) <= 0.005):.2f}")
     if len(peer):
         print(f"   peer strid SSI-cov on the same {len(peer)} windows: |f error| median "
               f"{100 * np.nanmedian(np.abs(peer[:, 0])):.2f} %, |damping error| median "
