@@ -117,6 +117,7 @@ def main(argv=None) -> None:
     ap.add_argument("--seconds", type=float, default=144.0)
     ap.add_argument("--block-s", type=float, nargs="+", default=[0.05, 0.2])
     ap.add_argument("--cpu", type=int, default=0, help="CPU to pin the process to")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating detector/reference runs")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {args.cpu})
@@ -125,11 +126,18 @@ def main(argv=None) -> None:
     print("32 channels at 2 kHz, full detector set, one process on one core")
     for bs in args.block_s:
         reg, blocks, dur = wide_stream(args.seconds, bs)
-        best = min(run(reg, blocks)[0] for _ in range(2))
-        ref = min(reference(blocks) for _ in range(3))
+        # alternate detector and reference runs: this machine's speed drifts by 2x over
+        # minutes, and the ratio of runs made side by side is what is comparable
+        times, refs = [], []
+        for _ in range(args.rounds):
+            times.append(run(reg, blocks)[0])
+            refs.append(min(reference(blocks) for _ in range(2)))
+        best, ref = min(times), min(refs)
         print(f"  blocks of {bs * 1000:.0f} ms: {dur:.0f} s of flight in {best:.2f} s = "
               f"{dur / best:.0f}x real time (target >= 50x); bare band-pass of the same "
-              f"samples {dur / ref:.0f}x; the detectors cost {best / ref:.1f}x the filter")
+              f"samples {dur / ref:.0f}x; the detectors cost {best / ref:.1f}x the filter "
+              f"(median of {args.rounds} rounds: {dur / np.median(times):.0f}x real time, "
+              f"{np.median(np.array(times) / np.array(refs)):.1f}x the filter)")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from typing import Mapping, Protocol
 import numpy as np
 from scipy import signal
 
+from ._filters import sosfilt_cols
 from .blocks import Block
 from .errors import ConfigError
 from .events import Event
@@ -64,23 +65,28 @@ def require(checks) -> None:
 
 class StreamFilter:
     """An SOS filter over the columns of successive blocks, state carried between calls
-    (started in steady state at the first sample, restarted by :meth:`reset`)."""
+    (started in steady state at the first sample, restarted by :meth:`reset`). Equal to
+    ``scipy.signal.sosfilt`` with that state, compiled (see ``_filters``)."""
 
     def __init__(self, sos: np.ndarray, n_channels: int):
-        self.sos = np.asarray(sos, dtype=float)
+        self.sos = np.ascontiguousarray(sos, dtype=float)
+        # sosfilt normalises a0; the compiled loop assumes it
+        self.sos = self.sos / self.sos[:, 3:4]
         self.n = n_channels
         self._zi = None
+        self._zi_unit = signal.sosfilt_zi(self.sos)
 
     def reset(self) -> None:
         self._zi = None
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float).reshape(len(x), self.n)
+        x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(len(x), self.n))
+        if not len(x):
+            return x.copy()
         if self._zi is None:
             first = np.nan_to_num(x[0])
-            self._zi = signal.sosfilt_zi(self.sos)[:, :, None] * first[None, None, :]
-        y, self._zi = signal.sosfilt(self.sos, x, axis=0, zi=self._zi)
-        return y
+            self._zi = np.ascontiguousarray(self._zi_unit[:, :, None] * first[None, None, :])
+        return sosfilt_cols(self.sos, x, self._zi)
 
 
 class TimeSeriesBuffer:
@@ -255,6 +261,8 @@ class FlightContext:
         """Events whose needed values have arrived (all of them when ``final``). An event
         is not held longer than the hold (see ``max_hold_s``) in stream time: a telemetry
         group that stopped must not hold the alarms back."""
+        if not self._waiting:
+            return []
         latest = max((b.latest_ns for b in self.series.values() if b.latest_ns is not None),
                      default=self._now_ns)
         if self._now_ns is not None:

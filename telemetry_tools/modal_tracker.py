@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import signal
 
+from ._filters import sosfilt_cols
 from .blocks import Block
 from .detector_base import ExcitationLog, FlightContext, config_from
 from .errors import ConfigError
@@ -322,8 +323,9 @@ class ModalTracker:
             return
         if self._sos is not None:
             if self._zi is None:
-                self._zi = signal.sosfilt_zi(self._sos)[:, :, None] * x[0][None, None, :]
-            y, self._zi = signal.sosfilt(self._sos, x, axis=0, zi=self._zi)
+                self._zi = np.ascontiguousarray(
+                    signal.sosfilt_zi(self._sos)[:, :, None] * x[0][None, None, :])
+            y = sosfilt_cols(self._sos, np.ascontiguousarray(x, dtype=float), self._zi)
         else:
             y = x
         k = (-self._n_in) % self._factor  # first sample on the decimation grid

@@ -396,3 +396,20 @@ def test_spike_on_a_quantised_sensor_at_rest_needs_more_than_a_few_codes():
     ev = dq.process(Block("fast", 0, 0, 2000.0, ("a_g",), x[:, None])) + dq.finish()
     spikes = kinds(ev, "spike")
     assert [e.t_ns for e in spikes] == [3000 * 500000]
+
+
+def test_stream_filter_equals_scipy_sosfilt_across_blocks():
+    """The compiled filter of the detectors against scipy's sosfilt started at rest at the
+    first sample, over blocks of 1, 37 and all samples (a pure function and its wrapper)."""
+    from scipy import signal
+
+    from telemetry_tools.detector_base import StreamFilter
+
+    rng = np.random.default_rng(13)
+    x = 5.0 + rng.standard_normal((3000, 3))
+    sos = signal.butter(4, (4.0, 40.0), btype="bandpass", fs=2000.0, output="sos")
+    ref, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x[0])
+    for per in (1, 37, 3000):
+        f = StreamFilter(sos, 3)
+        got = np.concatenate([f(x[i:i + per]) for i in range(0, 3000, per)])
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
