@@ -243,7 +243,7 @@ def score_modal(n_seeds: int) -> dict:
                 continue
             rec = (e.frequency_hz / f0 - 1, (e.damping_ratio - z0) / e.sigma_damping_ratio,
                    (e.frequency_hz - f0) / e.sigma_frequency_hz, e.damping_ratio / z0 - 1,
-                   (e.damping_ratio - z0) / e.sigma_damping_au)
+                   (e.damping_ratio - z0) / e.sigma_damping_au, e.sigma_frequency_au_hz / f0)
             (ours if e.method == "ambient" else decays).append(rec)
         # the peer on the last ambient window of each test point, with our refinement timed
         fast = [b for b in blocks if "accel_surface_tip_g" in b.channels]
@@ -362,7 +362,10 @@ def main(argv=None) -> None:
               f"{np.mean(np.abs(amb[:, 1]) <= 2):.2f}; frequency error / sigma rms "
               f"{np.sqrt(np.mean(amb[:, 2] ** 2)):.2f}; damping within 2 sigma of Au's law "
               f"{np.mean(np.abs(amb[:, 4]) <= 2):.2f}; |f error| <= 0.5 %: "
-              f"{np.mean(np.abs(amb[:, 0]) <= 0.005):.2f}")
+              f"{np.mean(np.abs(amb[:, 0]) <= 0.005):.2f} (Au's law gives sigma_f "
+              f"{100 * np.min(amb[:, 5]):.2f}-{100 * np.max(amb[:, 5]):.2f} %; where it is <= "
+              f"0.25 %: {np.mean(np.abs(amb[amb[:, 5] <= 0.0025, 0]) <= 0.005):.2f} of "
+              f"{int(np.sum(amb[:, 5] <= 0.0025))})")
     if len(dec):
         print(f"   decays, {len(dec)} estimates: |f error| median {100 * np.median(np.abs(dec[:, 0])):.2f} %; "
               f"damping error / sigma rms {np.sqrt(np.mean(dec[:, 1] ** 2)):.2f}, within 2 sigma "
