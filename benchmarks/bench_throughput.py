@@ -116,11 +116,13 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=144.0)
     ap.add_argument("--block-s", type=float, nargs="+", default=[0.05, 0.2])
-    ap.add_argument("--cpu", type=int, default=0, help="CPU to pin the process to")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="CPU to pin the process to (default: the first it may run on)")
     ap.add_argument("--rounds", type=int, default=5, help="alternating detector/reference runs")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {args.cpu})
+        cpu = args.cpu if args.cpu is not None else min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
     warm_reg, warm_blocks, _ = wide_stream(20.0, 0.05)
     run(warm_reg, warm_blocks)  # compile the kernels, warm the caches
     print("32 channels at 2 kHz, full detector set, one process on one core")

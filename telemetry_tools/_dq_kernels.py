@@ -113,7 +113,7 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                 else:
                     sat = finite and abs(v) >= fs * (1 - 1e-6)
                 m_sat[i, j] = sat and not stuck
-                if finite:
+                if finite and not m_spike[i, j]:  # a spike says nothing of the range
                     step = abs(v - last[j])
                     if 0.0 < step < quantum[j]:
                         quantum[j] = step

@@ -1,9 +1,11 @@
 """Data quality: gaps, NaN, saturation, stuck sensors and spikes, as events and masks.
 
-Two masks per block (samples x channels, True = do not use), read through properties after
-:meth:`DataQuality.process`: ``last_mask`` (every anomaly) and ``last_invalid_mask`` (NaN,
-spikes, stuck: samples that were never measured; saturated samples are real, clipped
-measurements, whose zero crossings an oscillation detector still uses). Every anomaly is reported once as an interval event (start, end, samples);
+Three masks per block (samples x channels, True = do not use), read through properties
+after :meth:`DataQuality.process`: ``last_mask`` (every anomaly), ``last_invalid_mask``
+(NaN, spikes, stuck; saturated samples are real, clipped measurements, whose zero crossings
+an oscillation detector still uses) and ``last_unmeasured_mask`` (NaN and spikes only: a
+flight-data value held constant, such as a dynamic pressure clamped at 0 Pa on the ground,
+is still a reading). Every anomaly is reported once as an interval event (start, end, samples);
 nothing is dropped silently.
 """
 
@@ -112,12 +114,17 @@ class DataQuality:
         self.counts: dict[str, int] = {k.value: 0 for k in (
             EventKind.DATA_GAP, EventKind.SATURATION, EventKind.STUCK_SENSOR, EventKind.SPIKE)}
         self._mask = np.zeros((0, 0), bool)
-        self._invalid = self._mask
+        self._invalid = self._unmeasured = self._mask
 
     @property
     def last_mask(self) -> np.ndarray:
         """Mask of the last block processed (samples x channels): every anomaly."""
         return self._mask
+
+    @property
+    def last_unmeasured_mask(self) -> np.ndarray:
+        """Mask of the last block: NaN and spikes only (values that are not readings)."""
+        return self._unmeasured
 
     @property
     def last_invalid_mask(self) -> np.ndarray:
@@ -142,11 +149,12 @@ class DataQuality:
             int(self.config.saturation_run - 1), a["ring"], a["head"], a["finite_run"],
             a["cur_max"], a["cur_min"], a["run_value"], a["run_len"], a["vmax"], a["vmin"],
             a["last"], a["rail_run"], a["quantum"])
-        invalid = m_nan | m_spike | m_stuck
+        unmeasured = m_nan | m_spike
         if mask is not None:
-            invalid |= mask
+            unmeasured |= mask
+        invalid = unmeasured | m_stuck
         out_mask = invalid | m_sat
-        self._mask, self._invalid = out_mask, invalid
+        self._mask, self._invalid, self._unmeasured = out_mask, invalid, unmeasured
         flagged = out_mask.any(axis=0)
         t = None
         for j in range(len(st.channels)):

@@ -122,15 +122,20 @@ class TimeSeriesBuffer:
             self.t.popleft()
             self.v.popleft()
 
+    #: Outside the stored range, the nearest end is used this far (a sample period or two
+    #: of a slow series); further out the value is not known.
+    REACH_NS = 100_000_000
+
     def at(self, t_ns: int) -> float:
-        """Linear interpolation; the nearest end outside the stored range; NaN if empty."""
+        """Linear interpolation; the nearest end within :attr:`REACH_NS` outside the stored
+        range; NaN further out or if empty."""
         if not self.t:
             return math.nan
         t, v = self.t, self.v
         if t_ns <= t[0]:
-            return v[0]
+            return v[0] if t[0] - t_ns <= self.REACH_NS else math.nan
         if t_ns >= t[-1]:
-            return v[-1]
+            return v[-1] if t_ns - t[-1] <= self.REACH_NS else math.nan
         i = bisect_left(t, t_ns)
         t0, t1 = t[i - 1], t[i]
         w = (t_ns - t0) / (t1 - t0)
@@ -222,6 +227,16 @@ class FlightContext:
         """First time ``name`` reached ``level`` (see :meth:`watch_level`), or None."""
         return self._first_above.get((name, float(level)))
 
+    @property
+    def live(self) -> bool:
+        """Whether events are held only briefly (``max_hold_s`` given): a live monitor."""
+        return self._hold_ns is not None
+
+    @property
+    def now_ns(self) -> int | None:
+        """Latest stream time noted (see :meth:`note_time`)."""
+        return self._now_ns
+
     def note_time(self, t_ns: int) -> None:
         """The stream has reached ``t_ns`` (in any group, whether or not its channels are
         kept here): holds are measured against it."""
@@ -242,6 +257,8 @@ class FlightContext:
         self.buffer(name).extend(t_ns, values)
 
     def value(self, name: str, t_ns: int) -> float:
+        """``name`` at ``t_ns`` (interpolated); NaN where it has no data near that time
+        (never a stale value carried forward)."""
         return self.series[name].at(t_ns) if name in self.series else math.nan
 
     def covers(self, name: str, t_ns: int) -> bool:

@@ -205,6 +205,8 @@ class ModalTracker:
     :attr:`history` and :attr:`flutter_margins`."""
 
     name = "modal_tracker"
+    #: Longest stretch of decimated data kept (an excitation command stuck on).
+    MAX_KEEP_S = 600.0
 
     def __init__(self, config: ModalTrackerConfig, context: FlightContext | None = None,
                  acceleration_channels: tuple[str, ...] = ()):
@@ -345,10 +347,17 @@ class ModalTracker:
                 if tk >= due:
                     self._due(tk)
                     due = self._next_due()
-        keep = int(round(max(self.config.window_s,
-                             self.config.decay_noise_s + self.config.decay_s + 2.0)
-                         * self.config.rate_hz)) + 1
-        while self._n_buf - len(self._buf_t[0]) >= keep:
+        # keep the ambient window, and for an excitation whose decay is still to come the
+        # ambient data before it (its noise level; a sweep can last longer than the
+        # window), bounded by MAX_KEEP_S whatever the command does
+        c = self.config
+        now = int(td[-1])
+        horizon = now - int((c.window_s + 1.0 / c.rate_hz) * 1e9)
+        for a, b in self._excitation.intervals:
+            if (a, b) not in self._decays_done:
+                horizon = min(horizon, a - int(c.decay_noise_s * 1e9))
+        horizon = max(horizon, now - int(self.MAX_KEEP_S * 1e9))
+        while len(self._buf_t) > 1 and self._buf_t[0][-1] < horizon:
             self._n_buf -= len(self._buf_t.popleft())
             self._buf_x.popleft()
 

@@ -128,10 +128,11 @@ class Pipeline:
         events = self.data_quality.process(block)
         mask = self.data_quality.last_mask
         t = block.times_ns()
+        held = self.data_quality.last_unmeasured_mask  # a clamped q on the ground is a reading
         for ch in block.channels:
             if ch in FLIGHT_KEYS:
                 j = block.channels.index(ch)
-                ok = ~mask[:, j]
+                ok = ~held[:, j]
                 self.context.update(ch, t[ok], np.asarray(block.data[ok, j], dtype=float))
         for det in self.detectors:
             # a clipped oscillation still crosses zero: the LCO detector uses saturated

@@ -67,8 +67,9 @@ class ZeroCrossingConfig:
     fit_window_s : float
         Longest history kept for that fit.
     max_wait_q_s : float
-        Samples wait for the dynamic pressure (ground or air?) at most this long in stream
-        time; then detection starts without a measured zero (a CAUTION says so).
+        Live monitor only (``FlightContext.live``): samples wait for the dynamic pressure
+        (ground or air?) at most this long in stream time; then detection starts without a
+        measured zero (a CAUTION says so). Replay waits to the end of the stream.
     """
 
     channel: str = "hinge_moment_nm"
@@ -172,7 +173,6 @@ class ZeroCrossingDetector:
         self._last_raw: float | None = None  # last good raw sample (masked samples hold it)
         self._guidance: Guidance | None = None
         self._rate_hz = None
-        self.crossings: list[Event] = []
 
     # -- properties ------------------------------------------------------------------------
 
@@ -203,16 +203,13 @@ class ZeroCrossingDetector:
         gap = prev_end is not None and block.t0_ns > prev_end + 0.5e9 / block.rate_hz
         self._expected_ns = block.end_ns
         events = []
-        if not self._airborne and prev_end is not None:
-            # what the dynamic pressure has told since the last block, then the live limit,
-            # judged at the end of the last block (one long block is not a long wait)
-            events += self._drain(final=False)
-            events += self._give_up_waiting(int(prev_end))
         if self._airborne:
             events += self._detect(t, raw, gap)
         else:
             self._held.append((t, raw, gap))
             events += self._drain(final=False)
+            if self.context.live and not self._airborne:
+                events += self._give_up_waiting()
         return events + self.context.ready_events()
 
     def _detect(self, t: np.ndarray, raw: np.ndarray, gap: bool) -> list[Event]:
@@ -394,11 +391,13 @@ class ZeroCrossingDetector:
             f"measured, the gauge's own zero is used; set offset_nm to correct it",
             values=(Quantity("offset", 0.0, "N·m"), Quantity("ground_time", dur, "s")))]
 
-    def _give_up_waiting(self, now_ns: int) -> list[Event]:
+    def _give_up_waiting(self) -> list[Event]:
         """Live safety: if the dynamic pressure has told nothing about the held samples (it
         covers none of them) for ``max_wait_q_s`` of stream time, detection starts without
-        a measured zero (the samples are detected, not dropped)."""
-        if not self._held:
+        a measured zero (the samples are detected, not dropped). Never in replay, where
+        the result must not depend on how the groups' blocks interleave."""
+        now_ns = self.context.now_ns
+        if not self._held or now_ns is None:
             return []
         t_first = int(self._held[0][0][0])
         if now_ns - t_first <= self.config.max_wait_q_s * 1e9:
@@ -428,14 +427,16 @@ class ZeroCrossingDetector:
         def build(ctx):
             if self._on_ground(ctx, t_ns):
                 return None
+            flight = self._flight_values(ctx, t_ns)
             return Event(EventKind.ZERO_CROSSING, t_ns, self.name, Severity.ADVISORY, (c.channel,),
                          f"{c.channel} crosses zero ({direction}, {rate:+.0f} N·m/s)"
-                         + ("" if self._offset is not None else " [zero not measured on ground]"),
+                         + ("" if self._offset is not None else " [zero not measured on ground]")
+                         + ("" if flight else " [no flight data at this time]"),
                          values=(Quantity("rate", rate, "N·m/s"),
-                                 Quantity("offset", self._offset or 0.0, "N·m"))
-                         + self._flight_values(ctx, t_ns))
+                                 Quantity("offset", self._offset or 0.0, "N·m")) + flight)
 
-        self.context.when_available(t_ns, needs, build)
+        # known when the block that confirmed it ends (a live hold counts from there)
+        self.context.when_available(t_ns, needs, build, known_ns=self._expected_ns)
 
     def _on_ground(self, ctx: FlightContext, t_ns: int) -> bool:
         q = ctx.value("dynamic_pressure_pa", t_ns)
@@ -463,4 +464,4 @@ class ZeroCrossingDetector:
             return Event(kind, t_ns, self.name, Severity.INFO, (c.channel,), msg,
                          values=vals + self._flight_values(ctx, t_ns))
 
-        self.context.when_available(t_ns, tuple(FLIGHT_KEYS), build)
+        self.context.when_available(t_ns, tuple(FLIGHT_KEYS), build, known_ns=self._expected_ns)

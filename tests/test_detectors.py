@@ -199,6 +199,13 @@ def test_saturation_is_a_flat_top_of_a_moving_signal_not_a_quantised_sensor_at_r
     # every clipped sample after the rail has been seen (and the run of 5 reached) is saturated
     on_rail = np.abs(clipped) >= 0.5
     assert sat[:, 1].sum() > 0.9 * on_rail[2000:].sum() and not sat[~on_rail, 1].any()
+    # a bit error above the rail does not move the rail: the clipping is still seen
+    spiked = clipped.copy()
+    spiked[5000] = 3.0
+    dq2 = DataQuality()
+    dq2.process(Block("fast", 0, 0, 2000.0, ("b_g",), spiked[:, None]))
+    sat2 = dq2.last_mask[:, 0] & ~dq2.last_invalid_mask[:, 0]
+    assert sat2[6000:].sum() == sat[6000:, 1].sum() and dq2.last_invalid_mask[5000, 0]
     with pytest.raises(ConfigError, match="saturation_run=1 must be an integer >= 2"):
         DataQualityConfig(saturation_run=1)
 
@@ -413,3 +420,54 @@ def test_stream_filter_equals_scipy_sosfilt_across_blocks():
         f = StreamFilter(sos, 3)
         got = np.concatenate([f(x[i:i + per]) for i in range(0, 3000, per)])
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+
+
+def test_zero_from_a_long_taxi_with_q_clamped_at_zero_in_any_blocking(flight_a):
+    """Air-data computers clamp a low dynamic pressure to 0 Pa: on a 165 s taxi data quality
+    calls it a stuck sensor, but it is still a reading of 'on the ground'. The zero is the
+    ground reading (35 N·m) and the crossings are the same in 50 ms blocks and in one
+    block per group (replay never gives up waiting for the dynamic pressure)."""
+    sim, blocks = flight_a
+    pre = [b for b in blocks if b.end_ns <= 5e9]
+    extra = int(160e9)
+    out = [Block(b.group, 0, b.t0_ns + r * int(5e9), b.rate_hz, b.channels, b.data)
+           for r in range(32) for b in pre]
+    out += [Block(b.group, 0, b.t0_ns + extra, b.rate_hz, b.channels, b.data) for b in blocks]
+    out.sort(key=lambda b: (b.t0_ns, b.group))
+    seq, taxi = {}, []
+    for b in out:
+        d = np.array(b.data)
+        if b.group == "flight":
+            j = b.channels.index("dynamic_pressure_pa")
+            d[:, j] = np.where(d[:, j] < 100.0, 0.0, d[:, j])
+        seq[b.group] = seq.get(b.group, -1) + 1
+        taxi.append(Block(b.group, seq[b.group], b.t0_ns, b.rate_hz, b.channels, d))
+
+    def zero_and_crossings(stream):
+        ev = Pipeline(sim.registry).run(stream)
+        return ([(e.severity.name, round(e.value("offset").value, 3)) for e in kinds(ev, "zero_offset")],
+                [e.t_ns for e in kinds(ev, "zero_crossing")], ev)
+
+    zo, zc, ev = zero_and_crossings(taxi)
+    assert any(e.kind.value == "stuck_sensor" and e.channels == ("dynamic_pressure_pa",)
+               for e in ev)
+    assert len(zo) == 1 and zo[0][0] == "INFO" and zo[0][1] == pytest.approx(35.0, abs=1.0)
+    ref = [e.t_ns for e in kinds(Pipeline(sim.registry).run(blocks), "zero_crossing")]
+    assert np.allclose(np.array(zc) - extra, ref, atol=2e6)
+    assert zero_and_crossings(rechunk(taxi, None))[:2] == (zo, zc)
+
+
+def test_live_hold_never_reports_stale_flight_values(flight_a):
+    """Live pipeline (hold 0.5 s), flight data arriving 5 s late: a crossing either carries
+    the flight values of its own time or says it has none, never older ones."""
+    sim, blocks = flight_a
+    ref = kinds(Pipeline(sim.registry).run(blocks), "zero_crossing")
+    live = kinds(Pipeline(sim.registry, max_hold_s=0.5).run(rechunk(blocks, 100, {"flight": 5.0})),
+                 "zero_crossing")
+    assert [e.t_ns for e in live] == [e.t_ns for e in ref]
+    for r, e in zip(ref, live):
+        names = [q.name for q in e.values]
+        if "nz" in names:
+            assert e.value("nz").value == pytest.approx(r.value("nz").value, abs=1e-9)
+        else:
+            assert "[no flight data at this time]" in e.message

@@ -208,3 +208,43 @@ def test_modal_config_errors_name_the_problem():
         ModalTrackerConfig.from_dict({})
     with pytest.raises(ConfigError, match="unknown key"):
         PipelineConfig.from_dict({"modal": {**MODAL, "window": 20}})
+
+
+def test_decay_after_a_sweep_longer_than_the_window_in_any_blocking():
+    """A 20 s log sweep, then the free decay: its bound uses the ambient data before the
+    sweep, which the tracker keeps while the decay is pending, so 50 ms blocks and one
+    block give the same estimate and sigma."""
+    from scipy import signal
+
+    from telemetry_tools import Block
+    from telemetry_tools.channels import ChannelRegistry, ChannelSpec
+
+    fs, n = 2000.0, int(90 * 2000)
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(3)
+    w = 2 * np.pi * 10.0
+    b, a = signal.cont2discrete(([w * w], [1, 2 * 0.03 * w, w * w]), 1 / fs, method="bilinear")[:2]
+    cmd = np.zeros(n)
+    on = (t >= 40) & (t < 60)
+    cmd[on] = np.sin(2 * np.pi * 5 * (6 ** ((t[on] - 40) / 20)) * 20 / np.log(6))
+    y = signal.lfilter(b.ravel(), a, 0.02 * rng.standard_normal(n) + 0.5 * cmd)
+    x = np.column_stack([y + 1e-3 * rng.standard_normal(n), 0.5 * y + 1e-3 * rng.standard_normal(n),
+                         cmd])
+    chs = ("acc_tip_g", "acc_root_g", "excitation_cmd_deg")
+    reg = ChannelRegistry([ChannelSpec(chs[0], "g", "acceleration", fs),
+                           ChannelSpec(chs[1], "g", "acceleration", fs),
+                           ChannelSpec(chs[2], "deg", "angle", fs)])
+    cfg = PipelineConfig(zero_crossing=(), lco=None, modal=ModalTrackerConfig.from_dict(
+        {"channels": list(chs[:2]), "modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 13.5}]}))
+    blocks = [Block("fast", k, int(i * 1e9 / fs), fs, chs, x[i:i + 100])
+              for k, i in enumerate(range(0, n, 100))]
+
+    def decays(stream):
+        # (iterative fits agree to round-off, as in signature() above)
+        return [(e.t_ns, round(e.value("damping_ratio").value, 6), round(e.value("damping_ratio").sigma, 6))
+                for e in Pipeline(reg, cfg).run(stream)
+                if e.kind.value == "modal_estimate" and "decay" in e.message]
+
+    got = decays(blocks)
+    assert len(got) == 1 and abs(got[0][1] - 0.03) < 3 * got[0][2]
+    assert decays(rechunk(blocks, None)) == got
