@@ -190,7 +190,8 @@ def score_lco(quick: bool, lco: LcoConfig) -> list[dict]:
                     row["delay_cycles"] = row["delay_s"] * f_local
                     row["freq_error"] = e.value("frequency").value / f_local - 1
                 rows.append(row)
-            rows += [{"flight": label, "dropout": dropout, "false_alarm": True}
+            rows += [{"flight": label, "dropout": dropout, "false_alarm": True,
+                      "t_s": e.t_ns / 1e9, "message": e.message}
                      for e in onsets if not any(iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]
                                                 for iv in sim.truth.lco_intervals)]
     return rows
@@ -348,6 +349,8 @@ def main(argv=None) -> None:
               f"(target <= 1.5 s) over {len(in_band)} detections")
     fal = [r for r in rows if r.get("false_alarm")]
     print(f"   onsets outside every truth interval: {len(fal)}")
+    for r in fal:
+        print(f"     {r['flight']} (dropout {r['dropout']:.0%}) at {r['t_s']:.1f} s: {r['message']}")
 
     if args.no_modal:
         print(f"total {time.perf_counter() - t_all:.0f} s")
