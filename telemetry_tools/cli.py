@@ -142,6 +142,26 @@ def _cmd_detect(args) -> int:
     return 0
 
 
+def _cmd_rerun(args) -> int:
+    import os
+    from pathlib import Path
+
+    os.environ.setdefault("RERUN_ANALYTICS", "0")
+    try:
+        from .rerun_view import write_rrd
+    except ImportError as exc:
+        raise LcoError(f"the Rerun view needs rerun-sdk: pip install 'lco-toolkit[rerun]' "
+                       f"({exc})") from None
+    from .pipeline import load_pipeline_config
+
+    out = args.output or str(Path(args.file).with_suffix(".rrd"))
+    cfg = load_pipeline_config(args.config) if args.config else None
+    s = write_rrd(args.file, out, detect=args.detect, config=cfg)
+    print(f"{s.path}: {s.channels} channels, {s.samples} samples, {s.events} events "
+          f"(from the {s.events_from}); open it with: rerun {s.path}")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from simulator import builtin_scenarios
 
@@ -206,6 +226,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration "
                    "(docs/detectors.md)")
     s.set_defaults(func=_cmd_detect)
+
+    s = sub.add_parser("rerun", help="write the Rerun log view of a recording (.rrd): every "
+                       "channel, events, modal estimates, the zero band")
+    s.add_argument("file", help="MCAP recording")
+    s.add_argument("-o", "--output", metavar="FILE.rrd", help="default: FILE with .rrd")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--detect", dest="detect", action="store_true", default=None,
+                   help="run the detectors for the events (default: only when the recording "
+                   "holds none)")
+    g.add_argument("--no-detect", dest="detect", action="store_false",
+                   help="use the recording's own events")
+    s.add_argument("--config", metavar="DETECT.toml", help="detector configuration")
+    s.set_defaults(func=_cmd_rerun)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
