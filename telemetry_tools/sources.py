@@ -17,7 +17,8 @@ from .events import Event
 from .metadata import FlightMetadata
 from .udp import DataGap, LinkStats, UdpReceiver
 
-__all__ = ["BlockSource", "RecordingSource", "UdpSource", "paced"]
+__all__ = ["BlockSource", "RecordingSource", "UdpSource", "SimulatorSource", "paced",
+           "interleave"]
 
 
 @runtime_checkable
@@ -138,6 +139,79 @@ class UdpSource:
             if self._on_late:
                 self._on_late(b)
         yield from res.blocks
+
+
+class SimulatorSource:
+    """A simulated flight as a live-like stream.
+
+    The simulator computes a flight in one-second segments and yields the slow flight-data
+    group once per segment; a ground station would see it in small packets as the samples
+    are taken. Blocks longer than ``max_block_s`` are cut, and the groups are merged in the
+    order their last samples are due (:func:`interleave`), then paced at ``speed`` times real
+    time (None: as fast as possible).
+
+    Parameters
+    ----------
+    scenario : Scenario or FlightSimulator
+    speed : float, optional
+    max_block_s : float
+    duration_s : float, optional
+        Flight time to simulate (default: the whole scenario).
+    """
+
+    def __init__(self, scenario, *, speed: float | None = None, max_block_s: float = 0.1,
+                 duration_s: float | None = None):
+        from simulator import FlightSimulator  # the simulator is optional for a monitor
+
+        self.sim = scenario if isinstance(scenario, FlightSimulator) else \
+            FlightSimulator(scenario, duration_s=duration_s)
+        self.registry = self.sim.registry
+        self.metadata = self.sim.metadata
+        self._speed = speed
+        self._max_ns = int(max_block_s * 1e9)
+        self.groups = self._groups()
+
+    def _groups(self) -> dict[str, tuple[float, tuple[str, ...]]]:
+        """Group name -> (rate_hz, channels), from the scenario (before anything is flown)."""
+        from simulator.run import FAST_GROUP, FLIGHT_CHANNELS, FLIGHT_GROUP
+
+        s = self.sim.scenario
+        return {FAST_GROUP: (float(s.output_rate_hz), tuple(self.sim.fast_channels)),
+                FLIGHT_GROUP: (float(s.flight_rate_hz), tuple(FLIGHT_CHANNELS))}
+
+    def __iter__(self) -> Iterator[Block]:
+        blocks = interleave(_cut(self.sim, self._max_ns), horizon_ns=int(1.5e9))
+        return iter(paced(blocks, self._speed)) if self._speed else blocks
+
+
+def _cut(blocks: Iterable[Block], max_ns: int) -> Iterator[Block]:
+    """Blocks no longer than ``max_ns`` (whole samples; sequence numbers renumbered)."""
+    seq: dict[str, int] = {}
+    for b in blocks:
+        per = max(1, int(max_ns * b.rate_hz / 1e9 + 1e-9))
+        for i in range(0, b.n_samples, per):
+            piece = b.slice_samples(i, min(i + per, b.n_samples)) if b.n_samples > per else b
+            k = seq.get(b.group, 0)
+            seq[b.group] = k + 1
+            yield Block.trusted(b.group, k, piece.t0_ns, piece.rate_hz, piece.channels,
+                                piece.data)
+
+
+def interleave(blocks: Iterable[Block], horizon_ns: int) -> Iterator[Block]:
+    """Re-order a stream whose groups arrive in bursts into the order the blocks' last
+    samples are due. A block is released once a block ending ``horizon_ns`` after it has
+    been seen (every group's burst is shorter than that); order within a group is kept."""
+    import heapq
+
+    heap: list = []
+    n = 0
+    for b in blocks:
+        heapq.heappush(heap, (b.end_ns, n, b))
+        n += 1
+        while heap and heap[0][0] <= b.end_ns - horizon_ns:
+            yield heapq.heappop(heap)[2]
+    while heap:
+        yield heapq.heappop(heap)[2]
 
 
 def paced(blocks: Iterable[Block], speed: float, *,

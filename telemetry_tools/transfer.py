@@ -15,7 +15,8 @@ from .metadata import FlightMetadata
 from .sources import UdpSource
 from .udp import DataGap, LinkStats, UdpReceiver
 
-__all__ = ["ReceiveReport", "receive_to_recording", "LATE_SUFFIX", "RESTART_SUFFIX"]
+__all__ = ["ReceiveReport", "receive_to_recording", "LinkRecorder", "LATE_SUFFIX",
+           "RESTART_SUFFIX"]
 
 #: Packets that arrive after being declared lost are recorded in group ``<group>__late``
 #: (they cannot join the in-order stream the detectors saw, and are never dropped).
@@ -41,6 +42,86 @@ class ReceiveReport:
                 f"{len(self.gaps)} gap(s), {self.n_late_blocks} late block(s)\nlink: {self.stats}")
 
 
+class LinkRecorder:
+    """Record a live stream to MCAP without losing a sample: blocks in order, late packets
+    in ``<group>__late``, a sender restart (time going back) in ``<group>__restartN`` with
+    a link event, data gaps as events. Channels are registered from the receiver's layouts
+    (UDP) or from ``registry``.
+
+    Parameters
+    ----------
+    output : path-like
+        The MCAP file (written with the 1 s flush bound of :class:`McapRecorder`).
+    registry : ChannelRegistry, optional
+        Known channels (a simulated or replayed source); else learnt from ``receiver``.
+    metadata : FlightMetadata, optional
+    receiver : UdpReceiver, optional
+    coalesce_s : float
+        Packets are merged into messages of this length (held packets count as unflushed
+        data, so the 1 s bound still holds).
+    """
+
+    def __init__(self, output, *, registry: ChannelRegistry | None = None,
+                 metadata: FlightMetadata | None = None, receiver: UdpReceiver | None = None,
+                 coalesce_s: float = 0.2):
+        self.output = str(output)
+        self._rx = receiver
+        self._rec = McapRecorder(output, registry=registry.copy() if registry is not None
+                                 else ChannelRegistry(), metadata=metadata, coalesce_s=coalesce_s)
+        self._segment: dict[str, int] = {}
+        self.n_blocks = self.n_samples = self.n_late = self.n_events = 0
+
+    def _ensure_registered(self, block: Block) -> None:
+        if block.channels[0] in self._rec.registry or self._rx is None:
+            return
+        for lay in self._rx.assembler.layouts.values():
+            if lay.group == _SEGMENT_RE.sub("", block.group):
+                for spec in lay.channels:
+                    self._rec.registry.register(spec)
+
+    def record(self, block: Block) -> None:
+        """Write in order; a stream whose time jumps back (a restarted sender) goes on in a
+        new group ``<group>__restartN`` and is announced by a link event."""
+        self._ensure_registered(block)
+        k = self._segment.get(block.group, 0)
+        target = block if k == 0 else Block(f"{block.group}{RESTART_SUFFIX}{k}", block.seq,
+                                            block.t0_ns, block.rate_hz, block.channels,
+                                            block.data)
+        try:
+            self._rec.write_block(target)
+        except NonMonotonicTimeError as exc:
+            self._segment[block.group] = k + 1
+            self.event(Event(EventKind.LINK, block.t0_ns, "udp", Severity.CAUTION,
+                             block.channels[:1], f"group {block.group}: time went back "
+                             f"({exc}); recording continues in "
+                             f"{block.group}{RESTART_SUFFIX}{k + 1}"))
+            self.record(block)  # counted there
+            return
+        self.n_blocks += 1
+        self.n_samples += block.n_samples
+
+    def late(self, block: Block) -> None:
+        late = Block(block.group + LATE_SUFFIX, block.seq, block.t0_ns, block.rate_hz,
+                     block.channels, block.data)
+        self._ensure_registered(late)
+        self._rec.write_block(late, check_order=False)
+        self.n_late += 1
+
+    def gap(self, gap: DataGap) -> None:
+        self.event(gap.to_event())
+
+    def event(self, event: Event) -> None:
+        self._rec.write_event(event)
+        self.n_events += 1
+
+    def tick(self) -> None:
+        """Flush what has waited a second (call when no data arrives)."""
+        self._rec.tick()
+
+    def close(self) -> None:
+        self._rec.close()
+
+
 def receive_to_recording(host: str, port: int, output: str, *, duration_s: float | None = None,
                          idle_timeout_s: float | None = None, flight_id: str | None = None,
                          announce: Callable[[tuple[str, int]], None] | None = None,
@@ -52,61 +133,18 @@ def receive_to_recording(host: str, port: int, output: str, *, duration_s: float
     """
     rx = UdpReceiver(port, host, **receiver_options)
     meta = FlightMetadata(flight_id or "udp", source=f"udp://{host}:{rx.address[1]}")
-    # Coalesce packets into 0.2 s messages (held packets count as unflushed data, so the
-    # recorder's 1 s flush bound still holds).
-    rec = McapRecorder(output, registry=ChannelRegistry(), metadata=meta, coalesce_s=0.2)
-    n_blocks = n_samples = n_late = 0
-
-    def ensure_registered(block: Block) -> None:
-        for lay in rx.assembler.layouts.values():
-            if lay.group == _SEGMENT_RE.sub("", block.group):
-                for spec in lay.channels:
-                    rec.registry.register(spec)
-
-    def on_gap(gap: DataGap) -> None:
-        rec.write_event(gap.to_event())
-
-    def on_late(block: Block) -> None:
-        nonlocal n_late
-        late = Block(block.group + LATE_SUFFIX, block.seq, block.t0_ns, block.rate_hz,
-                     block.channels, block.data)
-        ensure_registered(late)
-        rec.write_block(late, check_order=False)
-        n_late += 1
-
-    segment: dict[str, int] = {}
-
-    def record(block: Block) -> None:
-        """Write in order; a stream whose time jumps back (a restarted sender) goes on in a
-        new group ``<group>__restartN`` and is announced by a link event."""
-        k = segment.get(block.group, 0)
-        target = block if k == 0 else Block(f"{block.group}{RESTART_SUFFIX}{k}", block.seq,
-                                            block.t0_ns, block.rate_hz, block.channels,
-                                            block.data)
-        try:
-            rec.write_block(target)
-        except NonMonotonicTimeError as exc:
-            segment[block.group] = k + 1
-            rec.write_event(Event(EventKind.LINK, block.t0_ns, "udp", Severity.CAUTION,
-                                  block.channels[:1], f"group {block.group}: time went back "
-                                  f"({exc}); recording continues in "
-                                  f"{block.group}{RESTART_SUFFIX}{k + 1}"))
-            record(block)
-
-    src = UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, on_gap=on_gap,
-                    on_late=on_late)
+    rec = LinkRecorder(output, metadata=meta, receiver=rx)
+    src = UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, on_gap=rec.gap,
+                    on_late=rec.late)
     if announce:
         announce(rx.address)
     try:
         for block in src:
-            if block.channels[0] not in rec.registry:
-                ensure_registered(block)
-            record(block)
-            n_blocks += 1
-            n_samples += block.n_samples
+            rec.record(block)
     except KeyboardInterrupt:
         pass  # the operator ended the recording; close it properly below
     finally:
         rec.close()
         rx.close()
-    return ReceiveReport(output, rx.stats, n_blocks, n_samples, n_late, tuple(src.gaps))
+    return ReceiveReport(output, rx.stats, rec.n_blocks, rec.n_samples, rec.n_late,
+                         tuple(src.gaps))

@@ -573,6 +573,23 @@ class UdpSender:
                                   "mid-stream; a group keeps one layout")
         return lay
 
+    def announce(self, groups) -> None:
+        """Send the layouts of ``groups`` before any data, so that a receiver knows every
+        group (and a monitor every channel) from the first data packet on.
+
+        ``groups``: mapping of group name to ``(rate_hz, channel names)``; the blocks sent
+        later must match.
+        """
+        for name, (rate_hz, channels) in groups.items():
+            if name in self._layouts:
+                continue
+            specs = tuple(replace(self.registry.get(c), rate_hz=float(rate_hz)) for c in channels)
+            lay = GroupLayout(len(self._layouts) + 1, name, float(rate_hz), specs)
+            encode_layout(lay)
+            self._layouts[name] = lay
+            self._seq[name] = 0
+        self._send_layouts()
+
     def send_block(self, block: Block) -> int:
         """Send one block (split into datagrams, paced). Returns the number of datagrams."""
         lay = self.layout_for(block)
