@@ -162,6 +162,47 @@ def _cmd_rerun(args) -> int:
     return 0
 
 
+def _cmd_stream(args) -> int:
+    from .monitor import stream_scenario
+    from .udp import parse_udp_url
+
+    host, port = parse_udp_url(args.to)
+    print(f"streaming {args.scenario} to udp://{host}:{port} at "
+          f"{'full speed' if not args.speed else f'{args.speed:g}x real time'}", flush=True)
+    st = stream_scenario(args.scenario, host, port, speed=args.speed or None,
+                         duration_s=args.duration)
+    print(f"sent {st.blocks} blocks in {st.packets} datagrams ({st.bytes_sent / 1e6:.2f} MB), "
+          f"max lag behind schedule {st.max_lag_s * 1e3:.1f} ms")
+    return 0
+
+
+def _cmd_monitor(args) -> int:
+    import datetime
+
+    from .monitor import Monitor, RerunSink, open_source
+    from .pipeline import load_pipeline_config
+    from .transfer import LinkRecorder
+
+    src = open_source(args.source, speed=args.speed, duration_s=args.duration,
+                      idle_timeout_s=args.idle_timeout)
+    out = args.record or datetime.datetime.now(datetime.timezone.utc).strftime(
+        "lco-monitor-%Y%m%dT%H%M%SZ.mcap")
+    rx = getattr(src, "receiver", None)
+    rec = LinkRecorder(out, registry=None if rx is not None else src.registry,
+                       metadata=getattr(src, "metadata", None), receiver=rx)
+    sinks = [RerunSink(args.rerun, lambda: src.registry)] if args.rerun else []
+    cfg = load_pipeline_config(args.config) if args.config else None
+
+    def show(e):
+        if not args.quiet:
+            print(str(e), flush=True)
+
+    print(f"monitoring {args.source}; recording to {out}", flush=True)
+    report = Monitor(src, config=cfg, recorder=rec, sinks=sinks, on_event=show).run()
+    print(report)
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from simulator import builtin_scenarios
 
@@ -239,6 +280,33 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use the recording's own events")
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration")
     s.set_defaults(func=_cmd_rerun)
+
+    s = sub.add_parser("monitor", help="live monitor: detectors on a stream, recording every "
+                       "sample and event, optional Rerun view")
+    s.add_argument("--source", required=True, metavar="SRC",
+                   help="udp://HOST:PORT, sim:SCENARIO or replay:FLIGHT.mcap")
+    s.add_argument("--speed", type=float, default=1.0,
+                   help="pace of sim: and replay: sources (multiple of real time; 0 = as fast "
+                   "as possible)")
+    s.add_argument("-o", "--record", metavar="FILE.mcap", help="recording (default: "
+                   "lco-monitor-<UTC time>.mcap here)")
+    s.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (wall "
+                   "time for udp:, flight time for sim:)")
+    s.add_argument("--idle-timeout", type=float, metavar="S",
+                   help="udp: stop S seconds after the last datagram")
+    s.add_argument("--rerun", metavar="MODE", help="save:FILE.rrd, spawn or serve")
+    s.add_argument("--config", metavar="DETECT.toml", help="detector configuration")
+    s.add_argument("--quiet", action="store_true", help="no event lines, only the summary")
+    s.set_defaults(func=_cmd_monitor)
+
+    s = sub.add_parser("stream", help="fly a scenario and send it as UDP telemetry, paced in "
+                       "real time")
+    s.add_argument("scenario", help="built-in scenario or scenario file")
+    s.add_argument("--to", required=True, metavar="udp://HOST:PORT")
+    s.add_argument("--speed", type=float, default=1.0,
+                   help="multiple of real time (0 = as fast as possible)")
+    s.add_argument("--duration", type=float, metavar="S", help="flight time to fly")
+    s.set_defaults(func=_cmd_stream)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

@@ -88,8 +88,8 @@ class UdpSource:
         self._duration_s = duration_s
         self._idle_s = idle_timeout_s
         self._poll_s = poll_s
-        self._on_gap = on_gap
-        self._on_late = on_late
+        self.on_gap = on_gap    # settable: the monitor routes gaps and late packets
+        self.on_late = on_late
         self._clock = clock
         self.gaps: list[DataGap] = []
         self.late: list[Block] = []
@@ -132,12 +132,12 @@ class UdpSource:
     def _handle(self, res) -> Iterator[Block]:
         for g in res.gaps:
             self.gaps.append(g)
-            if self._on_gap:
-                self._on_gap(g)
+            if self.on_gap:
+                self.on_gap(g)
         for b in res.late:
             self.late.append(b)
-            if self._on_late:
-                self._on_late(b)
+            if self.on_late:
+                self.on_late(b)
         yield from res.blocks
 
 
@@ -180,7 +180,10 @@ class SimulatorSource:
                 FLIGHT_GROUP: (float(s.flight_rate_hz), tuple(FLIGHT_CHANNELS))}
 
     def __iter__(self) -> Iterator[Block]:
-        blocks = interleave(_cut(self.sim, self._max_ns), horizon_ns=int(1.5e9))
+        # the horizon must exceed the longest burst (the ground run's flight data comes as
+        # one 5 s block); the simulator runs far ahead of real time, so holding 10 s of
+        # blocks adds no delay to a paced stream beyond its first moments
+        blocks = interleave(_cut(self.sim, self._max_ns), horizon_ns=int(10e9))
         return iter(paced(blocks, self._speed)) if self._speed else blocks
 
 

@@ -1,0 +1,372 @@
+"""The live monitor: one block source through the detector pipeline into several sinks.
+
+The ingest loop takes each block from the source (UDP, a simulated flight or a replay: one
+source protocol), records it (the recorder is called in the loop and never drops), runs the
+detectors and hands the block and the new events to the other sinks (dashboard, Rerun).
+Each of those runs on its own thread behind a bounded queue (:class:`QueuedSink`): a slow
+sink never stalls ingest or detection; what does not fit is dropped and counted, and the
+counts are shown (:attr:`Monitor.sink_drops`). A block that makes a detector fail becomes a
+CAUTION event and the loop goes on: the monitor does not die on bad data.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Iterable, Protocol
+
+from .blocks import Block
+from .events import Event, EventKind, Severity
+from .pipeline import Pipeline, PipelineConfig
+
+__all__ = ["Sink", "QueuedSink", "Monitor", "MonitorReport", "LIVE_HOLD_S", "open_source",
+           "stream_scenario", "RerunSink"]
+
+#: How long a live event waits for another telemetry group's values. Longer than the slow
+#: group's packets (0.1 s from ``SimulatorSource``, up to 1 s from a real encoder), so that
+#: events carry their flight condition; an LCO alarm waits only for the fast group.
+LIVE_HOLD_S = 2.0
+
+
+class Sink(Protocol):
+    """What the monitor feeds: blocks as they arrive, events as they are raised."""
+
+    name: str
+
+    def blocks(self, blocks: list[Block]) -> None: ...
+
+    def events(self, events: list[Event]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class QueuedSink:
+    """A sink on its own thread behind bounded queues.
+
+    Blocks beyond ``max_blocks`` waiting are dropped (counted in :attr:`dropped_blocks`);
+    events have their own, larger queue (an alarm must not be lost behind samples) and are
+    dropped only beyond ``max_events`` (counted in :attr:`dropped_events`). A sink that
+    raises is stopped and its error kept in :attr:`error`; the monitor goes on.
+    """
+
+    def __init__(self, sink: Sink, *, max_blocks: int = 400, max_events: int = 10000):
+        self.sink = sink
+        self.name = getattr(sink, "name", type(sink).__name__)
+        self._blocks: queue.Queue = queue.Queue(max_blocks)
+        self._events: queue.Queue = queue.Queue(max_events)
+        self._wake = threading.Event()
+        self._stop = False
+        self.dropped_blocks = 0
+        self.dropped_events = 0
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=f"sink-{self.name}", daemon=True)
+        self._thread.start()
+
+    def put_blocks(self, blocks: list[Block]) -> None:
+        for b in blocks:
+            try:
+                self._blocks.put_nowait(b)
+            except queue.Full:
+                self.dropped_blocks += 1
+        self._wake.set()
+
+    def put_events(self, events: list[Event]) -> None:
+        for e in events:
+            try:
+                self._events.put_nowait(e)
+            except queue.Full:
+                self.dropped_events += 1
+        if events:
+            self._wake.set()
+
+    def _drain(self, q: queue.Queue) -> list:
+        out = []
+        while True:
+            try:
+                out.append(q.get_nowait())
+            except queue.Empty:
+                return out
+
+    def _run(self) -> None:
+        while True:
+            self._wake.wait(0.25)
+            self._wake.clear()
+            ev, bl = self._drain(self._events), self._drain(self._blocks)
+            if self.error is None:
+                try:
+                    if ev:
+                        self.sink.events(ev)
+                    if bl:
+                        self.sink.blocks(bl)
+                except Exception as exc:  # a failing view must not take the monitor down
+                    self.error = exc
+            if self._stop and self._events.empty() and self._blocks.empty():
+                return
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Deliver what is queued, then close the sink."""
+        self._stop = True
+        self._wake.set()
+        self._thread.join(timeout_s)
+        if self.error is None:
+            try:
+                self.sink.close()
+            except Exception as exc:  # reported in the monitor's summary, not raised
+                self.error = exc
+
+
+@dataclass(frozen=True)
+class MonitorReport:
+    """What one monitor run did."""
+
+    recording: str | None
+    n_blocks: int
+    n_samples: int
+    n_recorded_samples: int
+    events: tuple[Event, ...]
+    sink_drops: dict = field(default_factory=dict)   # sink -> (blocks, events) dropped
+    sink_errors: dict = field(default_factory=dict)  # sink -> message
+    detector_errors: int = 0
+    wall_s: float = 0.0
+    link: object | None = None  # LinkStats of a UDP source
+
+    def __str__(self) -> str:
+        kinds: dict[str, int] = {}
+        for e in self.events:
+            kinds[e.kind.value] = kinds.get(e.kind.value, 0) + 1
+        lines = [f"monitored {self.n_blocks} blocks ({self.n_samples} samples) in "
+                 f"{self.wall_s:.1f} s; {len(self.events)} events "
+                 f"({', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))})"]
+        if self.recording:
+            lines.append(f"recording: {self.recording} ({self.n_recorded_samples} samples)")
+        for name, (b, e) in self.sink_drops.items():
+            lines.append(f"sink {name}: dropped {b} blocks, {e} events")
+        for name, msg in self.sink_errors.items():
+            lines.append(f"sink {name}: stopped on error: {msg}")
+        if self.detector_errors:
+            lines.append(f"detector errors: {self.detector_errors} (see the events)")
+        if self.link is not None:
+            lines.append(f"link: {self.link}")
+        return "\n".join(lines)
+
+
+class Monitor:
+    """Source -> recorder + pipeline -> sinks (see module docstring).
+
+    Parameters
+    ----------
+    source : block source
+        ``UdpSource``, ``SimulatorSource`` or ``RecordingSource``. For a UDP source the
+        channels are learnt from the sender's layouts: the pipeline is built at the first
+        data block (the sender announces every group before data).
+    config : PipelineConfig, optional
+    recorder : LinkRecorder, optional
+        Records every block and every event (and, for UDP, late packets and gaps).
+    sinks : iterable of Sink
+        Each is wrapped in a :class:`QueuedSink`.
+    max_hold_s : float
+        See :data:`LIVE_HOLD_S`; None: replay semantics (events wait for their values).
+    """
+
+    def __init__(self, source, *, config: PipelineConfig | None = None, recorder=None,
+                 sinks: Iterable[Sink] = (), max_hold_s: float | None = LIVE_HOLD_S,
+                 on_event=None):
+        self.source = source
+        self.config = config
+        self.recorder = recorder
+        self.sinks = [s if isinstance(s, QueuedSink) else QueuedSink(s) for s in sinks]
+        self.max_hold_s = max_hold_s
+        self.on_event = on_event
+        self.pipeline: Pipeline | None = None
+        self.events: list[Event] = []
+        self.n_blocks = 0
+        self.n_samples = 0
+        self.detector_errors = 0
+        if recorder is not None and hasattr(source, "on_gap"):
+            source.on_gap = self._on_gap
+            source.on_late = recorder.late
+
+    @property
+    def sink_drops(self) -> dict[str, tuple[int, int]]:
+        return {s.name: (s.dropped_blocks, s.dropped_events) for s in self.sinks}
+
+    def _on_gap(self, gap) -> None:
+        ev = gap.to_event()
+        self.recorder.gap(gap)
+        self._publish([ev], record=False)
+
+    def _publish(self, events: list[Event], record: bool = True) -> None:
+        if not events:
+            return
+        self.events += events
+        if record and self.recorder is not None:
+            for e in events:
+                self.recorder.event(e)
+        for s in self.sinks:
+            s.put_events(events)
+        if self.on_event is not None:
+            for e in events:
+                self.on_event(e)
+
+    def _detect(self, block: Block) -> list[Event]:
+        if self.pipeline is None:
+            self.pipeline = Pipeline(self.source.registry, self.config, max_hold_s=self.max_hold_s)
+        try:
+            return self.pipeline.process(block)
+        except Exception as exc:  # bad data must not stop the monitor: say it, go on
+            self.detector_errors += 1
+            return [Event(EventKind.LINK, block.t0_ns, "monitor", Severity.CAUTION,
+                          block.channels[:1], f"detectors failed on a block of group "
+                          f"{block.group!r} ({type(exc).__name__}: {exc}); block recorded, "
+                          f"detection goes on")]
+
+    def run(self, stop: threading.Event | None = None) -> MonitorReport:
+        """Ingest until the source ends (or ``stop`` is set); close every sink."""
+        t0 = time.perf_counter()
+        try:
+            for block in self.source:
+                if self.recorder is not None:
+                    self.recorder.record(block)
+                self.n_blocks += 1
+                self.n_samples += block.n_samples
+                events = self._detect(block)
+                for s in self.sinks:
+                    s.put_blocks([block])
+                self._publish(events)
+                if stop is not None and stop.is_set():
+                    break
+            if self.pipeline is not None:
+                self._publish(self.pipeline.finish())
+        finally:
+            for s in self.sinks:
+                s.close()
+            if self.recorder is not None:
+                self.recorder.close()
+        return MonitorReport(
+            self.recorder.output if self.recorder is not None else None, self.n_blocks,
+            self.n_samples, self.recorder.n_samples if self.recorder is not None else 0,
+            tuple(self.events), self.sink_drops,
+            {s.name: f"{type(s.error).__name__}: {s.error}" for s in self.sinks if s.error},
+            self.detector_errors, time.perf_counter() - t0, getattr(self.source, "stats", None))
+
+
+def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | None = None,
+                idle_timeout_s: float | None = None):
+    """A block source from ``udp://HOST:PORT``, ``sim:SCENARIO`` or ``replay:FLIGHT.mcap``.
+
+    ``speed`` paces simulated and replayed data (multiple of real time; None or 0: as fast
+    as possible); UDP data comes at the sender's pace. ``duration_s``: wall time for UDP,
+    flight time for a simulation. Errors name the source and what to do.
+    """
+    from .errors import ConfigError, TransportError
+
+    pace = speed if speed else None
+    if spec.startswith("udp://"):
+        from .sources import UdpSource
+        from .udp import UdpReceiver, parse_udp_url
+
+        host, port = parse_udp_url(spec)
+        try:
+            rx = UdpReceiver(port, host)
+        except OSError as exc:
+            raise TransportError(f"--source {spec}: cannot listen ({exc.strerror}); is another "
+                                 f"monitor running on that port? choose another with "
+                                 f"udp://{host}:PORT") from None
+        return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s)
+    if spec.startswith("sim:"):
+        from simulator import load_scenario
+
+        from .sources import SimulatorSource
+
+        return SimulatorSource(load_scenario(spec[4:]), speed=pace, duration_s=duration_s)
+    if spec.startswith("replay:"):
+        from .errors import RecordingError
+        from .sources import RecordingSource
+
+        path = spec[7:]
+        try:
+            return RecordingSource(path, speed=pace)
+        except (OSError, RecordingError) as exc:
+            raise RecordingError(f"--source {spec}: cannot replay {path}: {exc}") from None
+    raise ConfigError(f"--source {spec!r}: write udp://HOST:PORT, sim:SCENARIO (see `lco "
+                      f"scenarios`) or replay:FLIGHT.mcap")
+
+
+def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0,
+                    duration_s: float | None = None, stop: threading.Event | None = None):
+    """Fly ``scenario`` (a name or a Scenario) and send it as UDP telemetry, paced at
+    ``speed`` times real time (None: as fast as possible). Every group's layout is
+    announced before data. Returns the sender's statistics."""
+    from simulator import load_scenario
+
+    from .sources import SimulatorSource
+    from .udp import UdpSender
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    src = SimulatorSource(sc, duration_s=duration_s)
+    with UdpSender(host, port, registry=src.registry, speed=speed) as tx:
+        tx.announce(src.groups)
+        for b in src:
+            if stop is not None and stop.is_set():
+                break
+            tx.send_block(b)
+        return tx.stats
+
+
+class RerunSink:
+    """The Rerun view as a monitor sink (``--rerun save:FILE.rrd | spawn | serve``)."""
+
+    name = "rerun"
+
+    def __init__(self, mode: str, registry_of, application_id: str = "lco-monitor"):
+        import os
+
+        os.environ.setdefault("RERUN_ANALYTICS", "0")
+        import rerun as rr
+
+        from .rerun_view import RerunLogger, flight_blueprint
+
+        self._registry_of = registry_of  # callable: the registry once the stream is known
+        self.rec = rr.RecordingStream(application_id)
+        self._mode = mode
+        self._logger = None
+        self._make = lambda reg: RerunLogger(self.rec, reg, batch_s=0.5)
+        self._blueprint = flight_blueprint
+        if mode.startswith("save:"):
+            self.path = mode[5:]
+        elif mode in ("spawn", "serve"):
+            self.path = None
+        else:
+            from .errors import ConfigError
+
+            raise ConfigError(f"--rerun {mode!r}: write save:FILE.rrd, spawn or serve")
+
+    def _ensure(self) -> None:
+        if self._logger is not None:
+            return
+        reg = self._registry_of()
+        bp = self._blueprint(reg)
+        if self.path is not None:
+            self.rec.save(self.path, default_blueprint=bp)
+        elif self._mode == "spawn":
+            self.rec.spawn(default_blueprint=bp)
+        else:
+            self.rec.serve_grpc(default_blueprint=bp)
+        self._logger = self._make(reg)
+
+    def blocks(self, blocks: list[Block]) -> None:
+        self._ensure()
+        for b in blocks:
+            self._logger.log_block(b)
+
+    def events(self, events: list[Event]) -> None:
+        self._ensure()
+        self._logger.log_events(events)
+
+    def close(self) -> None:
+        if self._logger is not None:
+            self._logger.flush()
+            self.rec.flush()
+        self.rec.disconnect()
