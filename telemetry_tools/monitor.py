@@ -270,10 +270,8 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
         host, port = parse_udp_url(spec)
         try:
             rx = UdpReceiver(port, host)
-        except OSError as exc:
-            raise TransportError(f"--source {spec}: cannot listen ({exc.strerror}); is another "
-                                 f"monitor running on that port? choose another with "
-                                 f"udp://{host}:PORT") from None
+        except TransportError as exc:  # its message names the address and what to do
+            raise TransportError(f"--source {spec}: {exc}") from None
         return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s)
     if spec.startswith("sim:"):
         from simulator import load_scenario
@@ -282,14 +280,9 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
 
         return SimulatorSource(load_scenario(spec[4:]), speed=pace, duration_s=duration_s)
     if spec.startswith("replay:"):
-        from .errors import RecordingError
         from .sources import RecordingSource
 
-        path = spec[7:]
-        try:
-            return RecordingSource(path, speed=pace)
-        except (OSError, RecordingError) as exc:
-            raise RecordingError(f"--source {spec}: cannot replay {path}: {exc}") from None
+        return RecordingSource(spec[7:], speed=pace)  # errors name the file and the fault
     raise ConfigError(f"--source {spec!r}: write udp://HOST:PORT, sim:SCENARIO (see `lco "
                       f"scenarios`) or replay:FLIGHT.mcap")
 

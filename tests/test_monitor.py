@@ -133,3 +133,117 @@ def test_slow_and_failing_sinks_never_stall_or_stop_ingest(tmp_path):
     assert "dropped" in str(report) and "stopped on error" in str(report)
     # ingest did not wait for the slow sink (3000 x 50 ms would be 150 s)
     assert wall < 60
+
+
+def _start_monitor(tmp_path, *args):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    lco = Path(sys.executable).parent / "lco"
+    proc = subprocess.Popen([str(lco), "monitor", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    return proc
+
+
+def _free_port():
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def test_sigkill_of_the_monitor_loses_at_most_one_second(tmp_path):
+    """The monitor records a real-time stream; SIGKILL after 4 s of data; `lco recover`
+    restores everything up to at most 1 s before the kill."""
+    import os
+    import signal
+
+    from telemetry_tools.mcap_io import recover
+    from telemetry_tools.udp import UdpSender
+
+    port = _free_port()
+    out = tmp_path / "killed.mcap"
+    proc = _start_monitor(tmp_path, "--source", f"udp://127.0.0.1:{port}", "-o", str(out),
+                          "--quiet")
+    assert proc.stdout.readline().startswith("monitoring")
+    src = SimulatorSource(load_scenario("ht_clearance_lco"), duration_s=10.0)
+    sent_end = 0
+    with UdpSender("127.0.0.1", port, registry=src.registry, speed=1.0) as tx:
+        tx.announce(src.groups)
+        for b in src:
+            tx.send_block(b)
+            if b.group == "fast":
+                sent_end = b.end_ns
+            if sent_end >= 4e9:
+                break
+        time.sleep(0.05)  # the last datagrams on loopback
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    report = recover(out, tmp_path / "recovered.mcap")
+    lost_s = (sent_end - report.t_end_ns_by_group["fast"]) / 1e9
+    assert 0 <= lost_s <= 1.0, lost_s
+
+
+def test_monitor_survives_garbage_on_its_port_and_counts_it(tmp_path):
+    """Malformed, oversized, truncated and foreign datagrams in the middle of a stream:
+    the monitor goes on, counts each kind, and records every good sample."""
+    import socket
+
+    src = open_source("udp://127.0.0.1:0", idle_timeout_s=2.0)
+    host, port = src.receiver.address
+    rec = LinkRecorder(tmp_path / "g.mcap", receiver=src.receiver)
+    rng = np.random.default_rng(14)
+
+    def send():
+        from telemetry_tools.udp import UdpSender
+
+        s = SimulatorSource(load_scenario("ht_clearance_lco_free"), duration_s=2.0)
+        junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with UdpSender(host, port, registry=s.registry, speed=20.0) as tx:
+            tx.announce(s.groups)
+            for k, b in enumerate(s):
+                tx.send_block(b)
+                if k % 50 == 25:
+                    junk.sendto(b"GET / HTTP/1.1\r\n\r\n", (host, port))         # foreign
+                    junk.sendto(rng.bytes(1400), (host, port))                     # malformed
+                    junk.sendto(b"\x00" * 9000, (host, port))                       # oversize
+                    junk.sendto(b"LCO1", (host, port))                              # truncated
+        junk.close()
+
+    th = threading.Thread(target=send, daemon=True)
+    th.start()
+    report = Monitor(src, recorder=rec).run()
+    th.join(30)
+    st = src.stats
+    src.receiver.close()
+    assert st.lost == 0 and report.n_blocks == st.delivered > 100
+    assert st.rejected >= 4 * 3 and st.foreign + st.malformed + st.oversize + st.corrupt == st.rejected
+    assert "link: received" in str(report)
+    with open_recording(tmp_path / "g.mcap") as r:
+        assert sum(g.n_samples for g in r.groups.values()) == report.n_samples
+
+
+def test_port_in_use_and_unreadable_replay_are_clear_errors(tmp_path):
+    import socket
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    lco = Path(sys.executable).parent / "lco"
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    res = subprocess.run([str(lco), "monitor", "--source", f"udp://127.0.0.1:{port}", "-o",
+                          str(tmp_path / "x.mcap")], capture_output=True, text=True, timeout=60)
+    s.close()
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert f"udp://127.0.0.1:{port}" in res.stderr and "another process" in res.stderr
+    bad = tmp_path / "not_a_flight.mcap"
+    bad.write_bytes(b"this is not an mcap file")
+    res = subprocess.run([str(lco), "monitor", "--source", f"replay:{bad}", "-o",
+                          str(tmp_path / "y.mcap")], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr and str(bad) in res.stderr
