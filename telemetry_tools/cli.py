@@ -192,6 +192,20 @@ def _cmd_monitor(args) -> int:
                        metadata=getattr(src, "metadata", None), receiver=rx)
     sinks = [RerunSink(args.rerun, lambda: src.registry)] if args.rerun else []
     cfg = load_pipeline_config(args.config) if args.config else None
+    if not args.headless:
+        try:
+            from .dashboard import build_app, serve_dashboard
+        except ImportError as exc:
+            raise LcoError(f"the dashboard needs dash: pip install 'lco-toolkit[dashboard]' "
+                           f"({exc}), or run with --headless") from None
+        from .live_state import LiveState
+
+        state = LiveState()
+        sinks.append(state)
+        host, _, port = args.dashboard.rpartition(":")
+        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry),
+                                 host=host or "127.0.0.1", port=int(port))
+        print(f"dashboard: {url}", flush=True)
 
     def show(e):
         if not args.quiet:
@@ -295,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--idle-timeout", type=float, metavar="S",
                    help="udp: stop S seconds after the last datagram")
     s.add_argument("--rerun", metavar="MODE", help="save:FILE.rrd, spawn or serve")
+    s.add_argument("--dashboard", default="127.0.0.1:8050", metavar="[HOST:]PORT",
+                   help="where the dashboard is served (default 127.0.0.1:8050)")
+    s.add_argument("--headless", action="store_true", help="no dashboard")
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration")
     s.add_argument("--quiet", action="store_true", help="no event lines, only the summary")
     s.set_defaults(func=_cmd_monitor)

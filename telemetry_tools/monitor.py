@@ -57,6 +57,8 @@ class QueuedSink:
         self._blocks: queue.Queue = queue.Queue(max_blocks)
         self._events: queue.Queue = queue.Queue(max_events)
         self._wake = threading.Event()
+        self._status = None          # only the latest status matters: one slot, no queue
+        self._status_lock = threading.Lock()
         self._stop = False
         self.dropped_blocks = 0
         self.dropped_events = 0
@@ -81,6 +83,14 @@ class QueuedSink:
         if events:
             self._wake.set()
 
+    def put_status(self, status) -> None:
+        """Replace the pending status (if the sink takes one)."""
+        if not hasattr(self.sink, "status"):
+            return
+        with self._status_lock:
+            self._status = status
+        self._wake.set()
+
     def _drain(self, q: queue.Queue) -> list:
         out = []
         while True:
@@ -94,15 +104,20 @@ class QueuedSink:
             self._wake.wait(0.25)
             self._wake.clear()
             ev, bl = self._drain(self._events), self._drain(self._blocks)
+            with self._status_lock:
+                st, self._status = self._status, None
             if self.error is None:
                 try:
                     if ev:
                         self.sink.events(ev)
                     if bl:
                         self.sink.blocks(bl)
+                    if st is not None:
+                        self.sink.status(st)
                 except Exception as exc:  # a failing view must not take the monitor down
                     self.error = exc
-            if self._stop and self._events.empty() and self._blocks.empty():
+            if self._stop and self._events.empty() and self._blocks.empty() \
+                    and self._status is None:
                 return
 
     def close(self, timeout_s: float = 30.0) -> None:
@@ -179,6 +194,7 @@ class Monitor:
         self.sinks = [s if isinstance(s, QueuedSink) else QueuedSink(s) for s in sinks]
         self.max_hold_s = max_hold_s
         self.on_event = on_event
+        self.status_every_s = 0.05  # wall time between status snapshots to the sinks
         self.pipeline: Pipeline | None = None
         self.events: list[Event] = []
         self.n_blocks = 0
@@ -222,11 +238,25 @@ class Monitor:
                           f"{block.group!r} ({type(exc).__name__}: {exc}); block recorded, "
                           f"detection goes on")]
 
+    def status(self, arrival_wall_s: float = 0.0):
+        """The monitor's state now (see :class:`~telemetry_tools.live_state.MonitorStatus`)."""
+        from .live_state import MonitorStatus
+
+        p = self.pipeline
+        guidance = {z.config.channel: z.guidance for z in (p.zero_crossing if p else [])
+                    if z.guidance is not None}
+        modal = p.modal.estimates if p is not None and p.modal is not None else {}
+        t = p.context.now_ns if p is not None else None
+        return MonitorStatus(t or 0, guidance, modal, getattr(self.source, "stats", None),
+                             self.n_blocks, self.n_samples, self.sink_drops, arrival_wall_s)
+
     def run(self, stop: threading.Event | None = None) -> MonitorReport:
         """Ingest until the source ends (or ``stop`` is set); close every sink."""
         t0 = time.perf_counter()
+        last_status = 0.0
         try:
             for block in self.source:
+                arrival = time.monotonic()
                 if self.recorder is not None:
                     self.recorder.record(block)
                 self.n_blocks += 1
@@ -235,10 +265,18 @@ class Monitor:
                 for s in self.sinks:
                     s.put_blocks([block])
                 self._publish(events)
+                if arrival - last_status >= self.status_every_s:
+                    last_status = arrival
+                    st = self.status(arrival)
+                    for s in self.sinks:
+                        s.put_status(st)
                 if stop is not None and stop.is_set():
                     break
             if self.pipeline is not None:
                 self._publish(self.pipeline.finish())
+            st = self.status(time.monotonic())
+            for s in self.sinks:
+                s.put_status(st)
         finally:
             for s in self.sinks:
                 s.close()

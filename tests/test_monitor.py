@@ -168,7 +168,7 @@ def test_sigkill_of_the_monitor_loses_at_most_one_second(tmp_path):
     port = _free_port()
     out = tmp_path / "killed.mcap"
     proc = _start_monitor(tmp_path, "--source", f"udp://127.0.0.1:{port}", "-o", str(out),
-                          "--quiet")
+                          "--quiet", "--headless")
     assert proc.stdout.readline().startswith("monitoring")
     src = SimulatorSource(load_scenario("ht_clearance_lco"), duration_s=10.0)
     sent_end = 0
@@ -238,12 +238,14 @@ def test_port_in_use_and_unreadable_replay_are_clear_errors(tmp_path):
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     res = subprocess.run([str(lco), "monitor", "--source", f"udp://127.0.0.1:{port}", "-o",
-                          str(tmp_path / "x.mcap")], capture_output=True, text=True, timeout=60)
+                          str(tmp_path / "x.mcap"), "--headless"], capture_output=True, text=True,
+                         timeout=60)
     s.close()
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert f"udp://127.0.0.1:{port}" in res.stderr and "another process" in res.stderr
     bad = tmp_path / "not_a_flight.mcap"
     bad.write_bytes(b"this is not an mcap file")
     res = subprocess.run([str(lco), "monitor", "--source", f"replay:{bad}", "-o",
-                          str(tmp_path / "y.mcap")], capture_output=True, text=True, timeout=60)
+                          str(tmp_path / "y.mcap"), "--headless"], capture_output=True, text=True,
+                         timeout=60)
     assert res.returncode == 2 and "Traceback" not in res.stderr and str(bad) in res.stderr

@@ -1,0 +1,260 @@
+"""Pure figure and panel builders of the dashboard: data in, plotly figures or small view
+records out; no Dash, no state, testable without a browser.
+
+Strip charts are decimated by min/max per bin (:func:`minmax_decimate`), so no peak is lost
+on screen whatever the zoom: an LCO's envelope and a single spike both survive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+__all__ = ["minmax_decimate", "strip_chart", "GuidanceView", "guidance_view", "AlarmView",
+           "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
+           "link_view", "MAX_POINTS"]
+
+#: Points per trace sent to the browser: a min/max pair per pixel column of a 1000-px chart
+#: (software-rendered SVG in a headless browser keeps 4 Hz with this, not with 2000).
+MAX_POINTS = 1000
+
+
+def minmax_decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
+    """At most about ``max_points`` points keeping each bin's minimum and maximum, in time
+    order.
+
+    NaN samples (gaps) survive as a NaN point per bin so the line breaks there. Returns
+    ``(t, y)``.
+    """
+    t = np.asarray(t)
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    if n <= max_points:
+        return t, y
+    n_bins = max(1, max_points // 2)
+    k = -(-n // n_bins)  # samples per bin
+    n_bins = -(-n // k)
+    pad = n_bins * k - n
+    Y = np.concatenate([y, np.full(pad, np.nan)]).reshape(n_bins, k)
+    nan = np.isnan(Y)
+    nan[-1, k - pad:] = False if pad else nan[-1, k - pad:]  # padding is not a gap
+    valid = ~np.isnan(Y)
+    has = valid.any(axis=1)
+    i_min = np.argmin(np.where(valid, Y, np.inf), axis=1)
+    i_max = np.argmax(np.where(valid, Y, -np.inf), axis=1)
+    i_nan = np.where(nan.any(axis=1), np.argmax(nan, axis=1), -1)
+    base = np.arange(n_bins) * k
+    idx = np.concatenate([(base + i_min)[has], (base + i_max)[has], (base + i_nan)[i_nan >= 0]])
+    idx = np.unique(idx[idx < n])
+    return t[idx], y[idx]
+
+
+def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, unit: str,
+                band: tuple[float, float] | None = None, zero: float | None = None,
+                gaps=(), marks=(), max_points: int = MAX_POINTS) -> dict:
+    """A strip chart of the last ``window_s`` seconds, as a plotly figure dict (plain
+    dicts: building ``graph_objects`` with validation costs more than the data at 4 Hz).
+
+    Parameters
+    ----------
+    traces : iterable of (name, t_ns, values)
+    t_end_ns : int or None
+        Right edge (latest data); None: nothing yet.
+    band : (low, high), optional
+        Shaded band (the hinge moment's near-zero band).
+    zero : float, optional
+        A dashed zero line (the gauge's zero).
+    gaps : iterable of (t0_ns, t1_ns)
+        Data gaps, hatched.
+    marks : iterable of Mark
+        Operator's test-point marks, as labelled vertical lines.
+    """
+    traces = list(traces)
+    data, shapes, notes = [], [], []
+    x0 = None if t_end_ns is None else (t_end_ns / 1e9 - window_s)
+    for name, t_ns, y in traces:
+        t_ns = np.asarray(t_ns)
+        y = np.asarray(y, dtype=float)
+        if x0 is not None and len(t_ns):
+            keep = t_ns >= (x0 * 1e9)
+            t_ns, y = t_ns[keep], y[keep]
+        td, yd = minmax_decimate(t_ns, y, max_points)
+        data.append({"type": "scatter", "mode": "lines", "name": name, "line": {"width": 1},
+                     "x": np.round(np.asarray(td) / 1e9, 4), "y": yd, "connectgaps": False})
+    if band is not None:
+        shapes.append({"type": "rect", "xref": "paper", "x0": 0, "x1": 1, "y0": band[0],
+                       "y1": band[1], "fillcolor": "rgba(46, 160, 67, 0.18)",
+                       "line": {"width": 0}, "layer": "below"})
+        notes.append({"xref": "paper", "x": 0.0, "y": band[1], "text": "near-zero band",
+                      "showarrow": False, "xanchor": "left", "yanchor": "bottom",
+                      "font": {"size": 10, "color": "#2e7d32"}})
+    if zero is not None:
+        shapes.append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "y0": zero,
+                       "y1": zero, "line": {"dash": "dash", "width": 1,
+                                            "color": "rgba(0,0,0,0.5)"}})
+    hatched = False
+    for g0, g1 in gaps:
+        if x0 is None or g1 / 1e9 >= x0:
+            # hatched: a patterned polygon on a hidden 0..1 axis spanning the plot height
+            a, b = g0 / 1e9, g1 / 1e9
+            data.append({"type": "scatter", "x": [a, b, b, a, a], "y": [0, 0, 1, 1, 0],
+                         "yaxis": "y2", "fill": "toself", "mode": "lines",
+                         "line": {"width": 0}, "fillcolor": "rgba(120,120,120,0.25)",
+                         "fillpattern": {"shape": "/", "fgcolor": "#555"},
+                         "name": "data gap", "showlegend": False, "hoverinfo": "name"})
+            hatched = True
+    for m in marks:
+        if x0 is None or m.t_ns / 1e9 >= x0:
+            shapes.append({"type": "line", "yref": "paper", "y0": 0, "y1": 1,
+                           "x0": m.t_ns / 1e9, "x1": m.t_ns / 1e9,
+                           "line": {"color": "#6f42c1", "width": 1}})
+            notes.append({"yref": "paper", "y": 1, "x": m.t_ns / 1e9, "text": m.label,
+                          "showarrow": False, "xanchor": "left", "font": {"size": 10}})
+    layout = {"title": {"text": title, "x": 0.01, "font": {"size": 13}},
+              "margin": {"l": 50, "r": 10, "t": 30, "b": 30}, "height": 210,
+              "uirevision": title, "showlegend": len(traces) > 1,
+              "legend": {"orientation": "h", "y": 1.15, "x": 0.4},
+              "xaxis": {"range": None if x0 is None else [x0, t_end_ns / 1e9]},
+              "yaxis": {"title": {"text": unit}}, "shapes": shapes, "annotations": notes}
+    if hatched:
+        layout["yaxis2"] = {"overlaying": "y", "range": [0, 1], "visible": False,
+                            "fixedrange": True}
+    return {"data": data, "layout": layout}
+
+
+@dataclass(frozen=True)
+class GuidanceView:
+    """What the hinge-moment indicator shows the pilot's controller."""
+
+    state: str          # "ZERO LOAD", "TOO FAST", "APPROACHING", "MOVING AWAY", "NO DATA"
+    distance_nm: float  # to zero, signed
+    rate_nm_per_s: float
+    time_to_zero_s: float
+    text: str
+    colour: str
+
+
+def guidance_view(g) -> GuidanceView:
+    """From a :class:`~telemetry_tools.zero_crossing.Guidance` (or None)."""
+    if g is None:
+        return GuidanceView("NO DATA", math.nan, math.nan, math.inf, "no hinge-moment data",
+                            "#6c757d")
+    approaching = math.isfinite(g.time_to_zero_s)
+    if g.in_band:
+        state, colour = "ZERO LOAD", "#198754"
+    elif g.too_fast and approaching:
+        state, colour = "TOO FAST", "#dc3545"
+    elif approaching:
+        state, colour = "APPROACHING", "#0d6efd"
+    else:
+        state, colour = "MOVING AWAY", "#6c757d"
+    ttz = f"{g.time_to_zero_s:.1f} s" if approaching else "-"
+    text = (f"{state} | {g.hinge_moment_nm:+.0f} N·m from zero | rate "
+            f"{g.rate_nm_per_s:+.0f} N·m/s | time to zero {ttz}"
+            + ("" if g.offset_known else " | zero not measured on ground"))
+    return GuidanceView(state, g.hinge_moment_nm, g.rate_nm_per_s, g.time_to_zero_s, text,
+                        colour)
+
+
+@dataclass(frozen=True)
+class AlarmView:
+    """The LCO banner: shown until acknowledged."""
+
+    visible: bool
+    text: str
+
+
+def alarm_view(alarm) -> AlarmView:
+    """From a :class:`~telemetry_tools.live_state.Alarm` (or None)."""
+    if alarm is None or alarm.acknowledged:
+        return AlarmView(False, "")
+    e = alarm.event
+    f = next((v.value for v in e.values if v.name == "frequency"), math.nan)
+    a = next((v.value for v in e.values if v.name == "amplitude"), math.nan)
+    where = ""
+    if any(v.name == "in_zero_band" for v in e.values):
+        inside = next(v.value for v in e.values if v.name == "in_zero_band") > 0.5
+        where = " | surface UNLOADED (near-zero hinge moment)" if inside else ""
+    what = "DIVERGENT OSCILLATION" if any(v.name == "divergent" and v.value > 0.5
+                                          for v in e.values) else "LCO"
+    return AlarmView(True, f"KNOCK IT OFF - {what} {f:.2f} Hz, {a:.2f} g on "
+                           f"{', '.join(e.channels)} at t = {e.t_ns / 1e9:.1f} s{where}")
+
+
+def spectrogram_figure(t_ns: np.ndarray, y: np.ndarray, rate_hz: float, *, title: str,
+                       f_max_hz: float = 60.0, segment_s: float = 1.0) -> dict:
+    """Spectrogram (dB) of one channel: 1 s Hann segments, half overlap."""
+    data = []
+    y = np.asarray(y, dtype=float)
+    nper = int(segment_s * rate_hz)
+    ok = np.isfinite(y)
+    if nper >= 4 and ok.sum() >= 2 * nper:
+        y = np.where(ok, y, 0.0)
+        f, tt, S = signal.spectrogram(y - np.mean(y), fs=rate_hz, nperseg=nper,
+                                      noverlap=nper // 2, window="hann")
+        sel = f <= f_max_hz
+        data.append({"type": "heatmap", "x": np.round(t_ns[0] / 1e9 + tt, 3), "y": f[sel],
+                     "z": np.round(10 * np.log10(S[sel] + 1e-20), 1), "colorscale": "Viridis",
+                     "colorbar": {"title": {"text": "dB"}}})
+    return {"data": data, "layout": {"title": {"text": title, "x": 0.01, "font": {"size": 13}},
+                                     "height": 230, "uirevision": title,
+                                     "margin": {"l": 50, "r": 10, "t": 30, "b": 30},
+                                     "yaxis": {"title": {"text": "Hz"}}}}
+
+
+def modal_trend_figure(estimates, *, x: str = "time", title: str) -> dict:
+    """Frequency and damping of each mode with 1-sigma error bars, side by side, against
+    time or a flight value. ``estimates``: iterable of (x value, mode, f, sigma_f, zeta,
+    sigma_zeta)."""
+    by_mode: dict[str, list] = {}
+    for row in estimates:
+        by_mode.setdefault(row[1], []).append(row)
+    data = []
+    for mode, rows in sorted(by_mode.items()):
+        rows.sort(key=lambda r: r[0])
+        xs = [r[0] for r in rows]
+        for axis, (k, ks, scale) in (("", (2, 3, 1.0)), ("2", (4, 5, 100.0))):
+            data.append({"type": "scatter", "mode": "markers+lines", "name": mode,
+                         "legendgroup": mode, "showlegend": axis == "", "x": xs,
+                         "y": [r[k] * scale for r in rows], "xaxis": f"x{axis}",
+                         "yaxis": f"y{axis}",
+                         "error_y": {"type": "data", "array": [r[ks] * scale for r in rows],
+                                     "visible": True}})
+    xt = {"time": "t (s)", "nz": "Nz (g)", "hinge_moment": "hinge moment (N·m)"}.get(x, x)
+    return {"data": data, "layout": {
+        "title": {"text": title, "x": 0.01, "font": {"size": 13}}, "height": 250,
+        "margin": {"l": 50, "r": 10, "t": 50, "b": 40}, "uirevision": title,
+        "xaxis": {"domain": [0, 0.45], "title": {"text": xt}},
+        "xaxis2": {"domain": [0.55, 1], "title": {"text": xt}, "anchor": "y2"},
+        "yaxis": {"title": {"text": "frequency (Hz)"}},
+        "yaxis2": {"title": {"text": "damping (%)"}, "anchor": "x2"}}}
+
+
+def event_rows(events, kinds=None) -> list[dict]:
+    """Rows of the event log table (newest first), optionally only some kinds."""
+    rows = []
+    for e in reversed(list(events)):
+        if kinds and e.kind.value not in kinds:
+            continue
+        rows.append({"t_s": round(e.t_ns / 1e9, 3), "severity": e.severity.name,
+                     "kind": e.kind.value, "channels": ", ".join(e.channels),
+                     "message": e.message})
+    return rows
+
+
+def link_view(status) -> str:
+    """One line of link health from a :class:`MonitorStatus` (or None)."""
+    if status is None:
+        return "waiting for data"
+    parts = [f"{status.n_blocks} blocks"]
+    link = status.link
+    if link is not None:
+        parts.append(f"packets {link.delivered} delivered, {link.lost} lost, {link.late} late, "
+                     f"{link.rejected} rejected")
+    for name, (b, e) in status.sink_drops.items():
+        if b or e:
+            parts.append(f"{name} dropped {b} blocks / {e} events")
+    return " | ".join(parts)

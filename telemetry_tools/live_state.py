@@ -1,0 +1,200 @@
+"""What the ground station shows, kept up to date by the monitor (no UI code here).
+
+:class:`LiveState` is a monitor sink: it keeps the last ``window_s`` of every channel group,
+the events, the LCO alarm latch (an alarm stays until the operator acknowledges it), the
+operator's test-point marks and the latest :class:`MonitorStatus` (guidance, modal
+estimates, link health). The dashboard reads it through thread-safe snapshots; everything
+here is testable without a browser.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .blocks import Block
+from .events import Event, EventKind
+
+__all__ = ["LiveState", "MonitorStatus", "Alarm", "Mark"]
+
+
+@dataclass(frozen=True)
+class MonitorStatus:
+    """The monitor's state after a block: data time, guidance per hinge-moment gauge,
+    latest modal estimates, link statistics, sink drops, and the wall-clock delay from the
+    block's arrival to this snapshot."""
+
+    t_ns: int
+    guidance: dict = field(default_factory=dict)   # channel -> zero_crossing.Guidance
+    modal: dict = field(default_factory=dict)      # mode -> modal_tracker.ModalEstimate
+    link: object | None = None                     # udp.LinkStats
+    n_blocks: int = 0
+    n_samples: int = 0
+    sink_drops: dict = field(default_factory=dict)
+    arrival_wall_s: float = 0.0                    # time.monotonic() when the block came
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """An LCO (or divergent oscillation) onset not yet acknowledged."""
+
+    event: Event
+    acknowledged: bool = False
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A test-point mark set by the operator at a data time."""
+
+    t_ns: int
+    label: str
+
+
+class LiveState:
+    """Monitor sink holding the recent flight for the dashboard.
+
+    Parameters
+    ----------
+    window_s : float
+        Data kept per group (the longest strip-chart window).
+    max_events : int
+        Events kept (the event log); older ones stay in the recording.
+    """
+
+    name = "dashboard"
+
+    def __init__(self, window_s: float = 120.0, max_events: int = 5000):
+        self.window_ns = int(window_s * 1e9)
+        self._lock = threading.Lock()
+        self._groups: dict[str, deque] = {}
+        self._events: deque = deque(maxlen=max_events)
+        self._alarms: list[Alarm] = []
+        self._marks: list[Mark] = []
+        self._status: MonitorStatus | None = None
+        self._latest_ns: int | None = None
+        self.n_events = 0
+        self.version = 0  # bumped on every change: a view redraws only when it moved
+
+    # -- sink ---------------------------------------------------------------------------
+
+    def blocks(self, blocks: list[Block]) -> None:
+        with self._lock:
+            for b in blocks:
+                dq = self._groups.setdefault(b.group, deque())
+                dq.append(b)
+                if self._latest_ns is None or b.end_ns > self._latest_ns:
+                    self._latest_ns = b.end_ns
+                while dq and dq[0].end_ns < dq[-1].end_ns - self.window_ns:
+                    dq.popleft()
+            self.version += 1
+
+    def events(self, events: list[Event]) -> None:
+        with self._lock:
+            for e in events:
+                self._events.append(e)
+                self.n_events += 1
+                if e.kind == EventKind.LCO_ONSET:
+                    self._alarms.append(Alarm(e))
+            self.version += 1
+
+    def status(self, status: MonitorStatus) -> None:
+        with self._lock:
+            self._status = status
+            self.version += 1
+
+    def close(self) -> None:
+        pass
+
+    # -- operator -----------------------------------------------------------------------
+
+    def acknowledge(self) -> int:
+        """Acknowledge every standing alarm; returns how many were standing."""
+        with self._lock:
+            n = sum(not a.acknowledged for a in self._alarms)
+            self._alarms = [Alarm(a.event, True) for a in self._alarms]
+            self.version += 1
+            return n
+
+    def mark(self, label: str) -> Mark | None:
+        """A test-point mark at the latest data time (None before any data)."""
+        with self._lock:
+            if self._latest_ns is None:
+                return None
+            m = Mark(self._latest_ns, label)
+            self._marks.append(m)
+            self.version += 1
+            return m
+
+    # -- reading ------------------------------------------------------------------------
+
+    @property
+    def latest_ns(self) -> int | None:
+        return self._latest_ns
+
+    @property
+    def alarm(self) -> Alarm | None:
+        """The latest standing (unacknowledged) alarm."""
+        with self._lock:
+            standing = [a for a in self._alarms if not a.acknowledged]
+            return standing[-1] if standing else None
+
+    @property
+    def marks(self) -> list[Mark]:
+        with self._lock:
+            return list(self._marks)
+
+    @property
+    def latest_status(self) -> MonitorStatus | None:
+        return self._status
+
+    def event_list(self) -> list[Event]:
+        with self._lock:
+            return list(self._events)
+
+    def channels(self) -> dict[str, str]:
+        """Channel -> group of the data held."""
+        with self._lock:
+            return {ch: g for g, dq in self._groups.items() if dq for ch in dq[-1].channels}
+
+    def series(self, channel: str, since_ns: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(t_ns, values) of ``channel`` held, from ``since_ns`` on; gaps between blocks
+        are kept as a NaN sample so that a chart breaks its line there."""
+        with self._lock:
+            dq = next((dq for dq in self._groups.values() if dq and channel in dq[-1].channels),
+                      None)
+            if dq is None:
+                return np.zeros(0, np.int64), np.zeros(0)
+            blocks = [b for b in dq if since_ns is None or b.end_ns > since_ns]
+        blocks = [b for b in blocks if channel in b.channels]
+        if not blocks:
+            return np.zeros(0, np.int64), np.zeros(0)
+        # times of all blocks at once (a per-block times_ns() costs more than the data)
+        ns = np.array([b.n_samples for b in blocks])
+        t0 = np.array([b.t0_ns for b in blocks], dtype=np.int64)
+        step = np.array([1e9 / b.rate_hz for b in blocks])
+        first = np.concatenate([[0], np.cumsum(ns)[:-1]])
+        k = np.arange(int(ns.sum())) - np.repeat(first, ns)
+        t = np.repeat(t0, ns) + np.round(k * np.repeat(step, ns)).astype(np.int64)
+        y = np.concatenate([np.asarray(b.data[:, b.channels.index(channel)], dtype=float)
+                            for b in blocks])
+        # a gap between blocks: one NaN sample so that a chart breaks its line there
+        ends = t0 + np.round(ns * step).astype(np.int64)
+        gap = np.flatnonzero(t0[1:] > ends[:-1] + 0.5 * step[1:])
+        if len(gap):
+            at = first[gap + 1]
+            t = np.insert(t, at, ends[gap])
+            y = np.insert(y, at, np.nan)
+        if since_ns is not None:
+            keep = t >= since_ns
+            t, y = t[keep], y[keep]
+        return t, y
+
+    def gaps(self, group: str | None = None) -> list[tuple[int, int]]:
+        """Data gaps (start, end ns) within the window, from the events."""
+        with self._lock:
+            return [(e.t_ns, e.t_end_ns) for e in self._events
+                    if e.kind == EventKind.DATA_GAP and e.t_end_ns is not None
+                    and (group is None or group in e.message)]

@@ -1,0 +1,169 @@
+"""Dashboard without a browser: the pure figure builders, the live state (alarm latch,
+marks, series with gaps) and the render functions the callbacks return."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dash")
+
+from simulator import load_scenario  # noqa: E402
+from telemetry_tools import Block  # noqa: E402
+from telemetry_tools.dashboard import figures as fg  # noqa: E402
+from telemetry_tools.dashboard.app import (FAST_CHARTS, SLOW_CHARTS, build_app,  # noqa: E402
+                                           panel_channels, render_fast, render_slow)
+from telemetry_tools.events import Event, EventKind, Quantity, Severity  # noqa: E402
+from telemetry_tools.live_state import LiveState  # noqa: E402
+from telemetry_tools.monitor import Monitor  # noqa: E402
+from telemetry_tools.sources import SimulatorSource  # noqa: E402
+from telemetry_tools.zero_crossing import Guidance  # noqa: E402
+
+
+def test_minmax_decimation_never_loses_a_peak_or_a_gap():
+    rng = np.random.default_rng(15)
+    t = np.arange(200_000) * 500_000
+    y = 0.01 * rng.standard_normal(len(t))
+    y[123_457] = 5.0      # one spike
+    y[50_000] = -4.0
+    y[150_000:150_010] = np.nan  # a gap
+    td, yd = fg.minmax_decimate(t, y, 1000)
+    assert len(yd) <= 1000 + 500  # min, max and at most one gap point per bin
+    assert np.nanmax(yd) == 5.0 and np.nanmin(yd) == -4.0
+    assert np.isnan(yd).sum() >= 1 and np.all(np.diff(td) > 0)
+    # each bin's extremes are those of the raw samples in it
+    k = -(-len(y) // 500)
+    for b in (0, 123, 400):
+        seg = y[b * k:(b + 1) * k]
+        sel = (td >= t[b * k]) & (td < t[min((b + 1) * k, len(t) - 1)])
+        assert np.nanmax(yd[sel]) == np.nanmax(seg) and np.nanmin(yd[sel]) == np.nanmin(seg)
+    short_t, short_y = fg.minmax_decimate(t[:500], y[:500], 1000)
+    assert np.array_equal(short_y, y[:500])
+
+
+def test_strip_chart_band_zero_gaps_and_marks():
+    from telemetry_tools.live_state import Mark
+
+    t = np.arange(0, 40_000) * 500_000  # 20 s at 2 kHz
+    fig = fg.strip_chart("Hinge moment", [("hm", t, np.sin(t / 1e9))], t_end_ns=int(t[-1]),
+                         window_s=10.0, unit="N·m", band=(-365.0, 435.0), zero=35.0,
+                         gaps=[(int(12e9), int(13e9))], marks=[Mark(int(15e9), "TP 3")])
+    line = fig["data"][0]
+    assert line["x"][0] >= 9.99 and line["x"][-1] == pytest.approx(t[-1] / 1e9, abs=1e-3)
+    assert len(line["x"]) <= fg.MAX_POINTS + 1
+    rect = [s for s in fig["layout"]["shapes"] if s["type"] == "rect"][0]
+    assert (rect["y0"], rect["y1"]) == (-365.0, 435.0)
+    assert any(s["type"] == "line" and s.get("y0") == 35.0 for s in fig["layout"]["shapes"])
+    gap = [d for d in fig["data"] if d["name"] == "data gap"][0]
+    assert gap["fillpattern"]["shape"] == "/" and min(gap["x"]) == 12.0
+    assert any(a["text"] == "TP 3" for a in fig["layout"]["annotations"])
+    assert fig["layout"]["xaxis"]["range"] == [pytest.approx(t[-1] / 1e9 - 10), t[-1] / 1e9]
+
+
+def _guidance(**kw):
+    base = dict(t_ns=0, hinge_moment_nm=800.0, rate_nm_per_s=-200.0, time_to_zero_s=4.0,
+                dwell_estimate_s=4.0, too_fast=False, in_band=False, band_nm=400.0,
+                offset_nm=35.0, offset_known=True)
+    base.update(kw)
+    return Guidance(**base)
+
+
+def test_guidance_states():
+    assert fg.guidance_view(None).state == "NO DATA"
+    assert fg.guidance_view(_guidance()).state == "APPROACHING"
+    assert "time to zero 4.0 s" in fg.guidance_view(_guidance()).text
+    assert fg.guidance_view(_guidance(too_fast=True)).state == "TOO FAST"
+    assert fg.guidance_view(_guidance(in_band=True, hinge_moment_nm=50.0)).state == "ZERO LOAD"
+    away = fg.guidance_view(_guidance(rate_nm_per_s=200.0, time_to_zero_s=math.inf))
+    assert away.state == "MOVING AWAY" and "time to zero -" in away.text
+
+
+def _onset(t_s, f=10.5, a=4.4, inside=True):
+    return Event(EventKind.LCO_ONSET, int(t_s * 1e9), "lco", Severity.WARNING,
+                 ("accel_surface_tip_g",), "KNOCK IT OFF",
+                 values=(Quantity("frequency", f, "Hz"), Quantity("amplitude", a, "g"),
+                         Quantity("in_zero_band", 1.0 if inside else 0.0, "1"),
+                         Quantity("divergent", 0.0, "1")))
+
+
+def test_alarm_stays_until_acknowledged_and_marks_sit_at_the_data_time():
+    st = LiveState()
+    assert st.alarm is None and st.mark("TP 1") is None
+    st.blocks([Block("fast", 0, 0, 2000.0, ("a_g",), np.zeros((100, 1)))])
+    st.events([_onset(0.02)])
+    v = fg.alarm_view(st.alarm)
+    assert v.visible and "KNOCK IT OFF - LCO 10.50 Hz, 4.40 g" in v.text and "UNLOADED" in v.text
+    st.blocks([Block("fast", 1, 50_000_000, 2000.0, ("a_g",), np.zeros((100, 1)))])
+    assert fg.alarm_view(st.alarm).visible  # still standing after more data
+    assert st.acknowledge() == 1 and st.alarm is None and not fg.alarm_view(st.alarm).visible
+    st.events([_onset(0.08, f=11.0)])
+    assert "11.00 Hz" in fg.alarm_view(st.alarm).text
+    assert st.mark("TP 2").t_ns == 100_000_000
+
+
+def test_series_keeps_every_sample_and_breaks_at_gaps():
+    st = LiveState(window_s=60.0)
+    rng = np.random.default_rng(16)
+    blocks = [Block("fast", k, k * 50_000_000 + (2_000_000_000 if k >= 10 else 0), 2000.0,
+                    ("a_g", "b_g"), rng.standard_normal((100, 2))) for k in range(20)]
+    st.blocks(blocks)
+    t, y = st.series("b_g")
+    ref_t = np.concatenate([b.times_ns() for b in blocks])
+    ref_y = np.concatenate([b.data[:, 1] for b in blocks])
+    ok = np.isfinite(y)
+    assert np.isnan(y).sum() == 1 and np.array_equal(t[ok], ref_t) and np.array_equal(y[ok], ref_y)
+    t2, _ = st.series("b_g", since_ns=int(2.6e9))
+    assert t2[0] >= 2.6e9 and len(t2) == np.sum(ref_t >= 2.6e9)
+
+
+@pytest.fixture(scope="module")
+def flown_state():
+    """Scenario (b) until just after its first LCO, through the monitor into a LiveState."""
+    state = LiveState()
+    src = SimulatorSource(load_scenario("ht_clearance_lco"), duration_s=30.0)
+    Monitor(src, sinks=[state]).run()
+    return state, src
+
+
+def test_render_shows_zero_load_the_alarm_and_every_panel(flown_state):
+    state, src = flown_state
+    fast = render_fast(state, 30, src.registry)
+    figs, (g_text, g_style, a_text, a_style, link) = fast[:len(FAST_CHARTS)], fast[len(FAST_CHARTS):]
+    assert [f["layout"]["title"]["text"] for f in figs] == [
+        "Hinge moment", "Surface accelerations", "Airframe accelerations", "Nz"]
+    hm = figs[0]
+    assert hm["data"][0]["name"] == "hinge_moment_nm" and len(hm["data"][0]["x"]) > 100
+    rect = [s for s in hm["layout"]["shapes"] if s["type"] == "rect"][0]
+    assert rect["y1"] - rect["y0"] == pytest.approx(800.0)  # +-2 % of the 20 kN·m limit
+    assert "KNOCK IT OFF - LCO" in a_text and a_style.get("display") != "none"
+    assert g_text.split(" | ")[0] in ("ZERO LOAD", "APPROACHING", "MOVING AWAY", "TOO FAST")
+    assert "blocks" in link and g_style["background"].startswith("#")
+    slow = render_slow(state, 30, src.registry)
+    assert len(slow) == len(SLOW_CHARTS) + 1
+    rows = slow[-1]
+    assert rows and rows[0]["t_s"] >= rows[-1]["t_s"]  # newest first
+    assert {"lco_onset", "zero_band_enter", "zero_offset"} <= {r["kind"] for r in rows}
+    spec = slow[3]
+    assert spec["data"] and spec["data"][0]["type"] == "heatmap"
+
+
+def test_panels_by_quantity_and_the_app_builds(flown_state):
+    state, src = flown_state
+    p = panel_channels(state.channels(), src.registry)
+    assert p["hinge_moment"] == ["hinge_moment_nm"] and "accel_surface_tip_g" in p["surface"]
+    assert "accel_pilot_seat_g" in p["airframe"] and p["nz"] == ["nz_g"]
+    app = build_app(state, registry_of=lambda: src.registry)
+    ids = {c.id for c in _walk(app.layout) if getattr(c, "id", None)}
+    assert {"alarm", "guidance", "ack", "events", "tick", *FAST_CHARTS, *SLOW_CHARTS} <= ids
+
+
+def _walk(node):
+    yield node
+    children = getattr(node, "children", None)
+    if isinstance(children, (list, tuple)):
+        for c in children:
+            yield from _walk(c)
+    elif children is not None and hasattr(children, "children"):
+        yield from _walk(children)

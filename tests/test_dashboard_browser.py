@@ -1,0 +1,142 @@
+"""A real headless Chromium (Debian's chromium and chromium-driver) on the live dashboard:
+scenario (b) streamed over UDP into the monitor shows updating strip charts, ZERO LOAD and
+then the LCO alarm; scenario (a) shows crossings and never an alarm. Screenshots are saved
+in ``artifacts/`` (or ``$LCO_TEST_ARTIFACTS``)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+webdriver = pytest.importorskip("selenium.webdriver")
+pytest.importorskip("dash")
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+DRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+pytestmark = pytest.mark.skipif(not (os.path.exists(CHROMIUM) and os.path.exists(DRIVER)),
+                                reason="Debian chromium / chromium-driver not installed "
+                                "(.ci/run installs them)")
+
+ARTIFACTS = Path(os.environ.get("LCO_TEST_ARTIFACTS",
+                                Path(__file__).resolve().parents[1] / "artifacts"))
+
+
+def _free_tcp_port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _browser():
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    os.environ["SE_OFFLINE"] = "true"  # never let Selenium Manager download a driver
+    opts = Options()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+              "--disable-background-networking", "--disable-component-update",
+              "--disable-sync", "--no-first-run", "--window-size=1400,2600"):
+        opts.add_argument(a)
+    return webdriver.Chrome(service=Service(DRIVER), options=opts)
+
+
+def _fly(scenario, duration_s, speed, watch):
+    """Stream ``scenario`` over UDP (another process) into a monitor with the dashboard;
+    ``watch(driver, monitor_thread)`` observes the page. Returns what watch returns."""
+    from telemetry_tools.dashboard import build_app, serve_dashboard
+    from telemetry_tools.live_state import LiveState
+    from telemetry_tools.monitor import Monitor, open_source
+
+    state = LiveState()
+    src = open_source("udp://127.0.0.1:0", idle_timeout_s=3.0)
+    port = src.receiver.address[1]
+    http = _free_tcp_port()
+    serve_dashboard(build_app(state, registry_of=lambda: src.registry), port=http)
+    mon = threading.Thread(target=Monitor(src, sinks=[state]).run, daemon=True)
+    mon.start()
+    drv = _browser()
+    lco = Path(sys.executable).parent / "lco"
+    proc = None
+    try:
+        drv.get(f"http://127.0.0.1:{http}/")
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        WebDriverWait(drv, 60).until(lambda d: d.find_elements("id", "updates"))
+        proc = subprocess.Popen([str(lco), "stream", scenario, "--to", f"udp://127.0.0.1:{port}",
+                                 "--speed", str(speed), "--duration", str(duration_s)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return watch(drv, mon, state)
+    finally:
+        if proc is not None:
+            proc.kill()
+            proc.wait()
+        drv.quit()
+        mon.join(15)  # the UDP source ends 3 s after the last datagram
+        src.receiver.close()
+
+
+def _text(drv, el_id):
+    els = drv.find_elements("id", el_id)
+    return els[0].text if els else ""
+
+
+def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+
+    def watch(drv, mon, state):
+        seen, updates, points = {}, set(), []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120 and "alarm" not in seen:
+            updates.add(_text(drv, "updates"))
+            g, a = _text(drv, "guidance"), _text(drv, "alarm")
+            if "ZERO LOAD" in g and "zero" not in seen:
+                seen["zero"] = time.monotonic()
+                drv.save_screenshot(str(ARTIFACTS / "dashboard_b_zero_load.png"))
+            if "KNOCK IT OFF" in a and "alarm" not in seen:
+                seen["alarm"] = time.monotonic()
+                drv.save_screenshot(str(ARTIFACTS / "dashboard_b_lco_alarm.png"))
+            n = drv.execute_script(
+                "var g = document.querySelector('#hm .js-plotly-plot');"
+                "return g && g.data && g.data.length ? g.data[0].x.length : 0;")
+            points.append(n)
+            time.sleep(0.2)
+        drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
+        return seen, updates, points
+
+    seen, updates, points = _fly("ht_clearance_lco", 60, 8, watch)
+    assert len(updates - {"", "0"}) >= 3, updates          # the charts were redrawn
+    assert max(points) > 100                                 # with hinge-moment data
+    assert "zero" in seen and "alarm" in seen, seen
+    assert seen["zero"] <= seen["alarm"]                     # ZERO LOAD, then the alarm
+
+
+def test_scenario_a_shows_crossings_and_no_alarm():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+
+    def watch(drv, mon, state):
+        alarm = False
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120 and mon.is_alive():
+            alarm |= "KNOCK IT OFF" in _text(drv, "alarm")
+            time.sleep(0.25)
+        time.sleep(2.0)  # the last slow update (event log)
+        alarm |= "KNOCK IT OFF" in _text(drv, "alarm")
+        table = _text(drv, "events")
+        drv.save_screenshot(str(ARTIFACTS / "dashboard_a_end.png"))
+        return alarm, table, state
+
+    alarm, table, state = _fly("ht_clearance_lco_free", 70, 8, watch)
+    crossings = [e for e in state.event_list() if e.kind.value == "zero_crossing"]
+    assert len(crossings) >= 2 and "zero_crossing" in table
+    assert not alarm and state.alarm is None
