@@ -66,20 +66,23 @@ class QueuedSink:
         self._thread = threading.Thread(target=self._run, name=f"sink-{self.name}", daemon=True)
         self._thread.start()
 
-    def put_blocks(self, blocks: list[Block]) -> None:
-        for b in blocks:
+    @staticmethod
+    def _offer(q: queue.Queue, items) -> int:
+        """Queue what fits; returns how many did not."""
+        dropped = 0
+        for item in items:
             try:
-                self._blocks.put_nowait(b)
+                q.put_nowait(item)
             except queue.Full:
-                self.dropped_blocks += 1
+                dropped += 1
+        return dropped
+
+    def put_blocks(self, blocks: list[Block]) -> None:
+        self.dropped_blocks += self._offer(self._blocks, blocks)
         self._wake.set()
 
     def put_events(self, events: list[Event]) -> None:
-        for e in events:
-            try:
-                self._events.put_nowait(e)
-            except queue.Full:
-                self.dropped_events += 1
+        self.dropped_events += self._offer(self._events, events)
         if events:
             self._wake.set()
 
