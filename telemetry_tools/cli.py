@@ -77,9 +77,12 @@ def _cmd_receive(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .demo import run_demo
+    from .demo import run_demo, run_gvt_demo
 
-    return run_demo(duration_s=args.duration, headless=args.headless)
+    if args.gvt:
+        return run_gvt_demo(duration_s=args.duration)
+    return run_demo(headless=args.headless, duration_s=args.duration, speed=args.speed,
+                    dashboard=args.dashboard)
 
 
 def _cmd_simulate(args) -> int:
@@ -252,11 +255,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    s = sub.add_parser("demo", help="run the demonstration (replays a sample flight over UDP "
-                       "into a recorder and prints what it holds)")
-    s.add_argument("--headless", action="store_true", help="no browser (the default for now)")
+    s = sub.add_parser("demo", help="the demonstration: scenario (b) streamed over UDP into "
+                       "the live monitor and its dashboard")
+    s.add_argument("--headless", action="store_true", help="no dashboard: print the "
+                   "detections and the recording's path")
     s.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after S seconds of flight time")
+                   help="stop after S seconds (wall time; --gvt: of flight time)")
+    s.add_argument("--speed", type=float, default=1.0, help="multiple of real time")
+    s.add_argument("--dashboard", default="127.0.0.1:8050", metavar="[HOST:]PORT")
+    s.add_argument("--gvt", action="store_true", help="instead: replay the real F-16 GVT "
+                   "sample over UDP into a recorder and check it bit for bit")
     s.set_defaults(func=_cmd_demo)
 
     s = sub.add_parser("simulate", help="fly a scenario (built-in name or TOML file) and "

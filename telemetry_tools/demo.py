@@ -1,9 +1,10 @@
-"""The demonstration run by ``lco demo``.
+"""The demonstrations run by ``lco demo``.
 
-Until the ground station exists, the demo exercises the data path end to end on a real
-recording: it replays the committed sample flight over UDP on loopback, receives and
-records it, checks that every sample arrived bit for bit, and prints what the recording
-holds.
+:func:`run_demo` (the README's main command): built-in scenario (b), the flight with an
+LCO, streamed over UDP on loopback into the live monitor, with the dashboard at a printed
+URL; the zero crossings and the LCO alarm appear as they happen, every sample is recorded.
+:func:`run_gvt_demo` (``lco demo --gvt``): the committed real F-16 ground-vibration
+recording replayed over UDP into a recorder and checked bit for bit.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from .sources import RecordingSource
 from .transfer import receive_to_recording
 from .udp import UdpSender
 
-__all__ = ["run_demo", "sample_flight_path"]
+__all__ = ["run_demo", "run_gvt_demo", "sample_flight_path"]
 
 _SAMPLE = "f16_gvt_multisine.mcap"
 
@@ -35,8 +36,8 @@ def sample_flight_path(name: str = _SAMPLE) -> Path:
     return path
 
 
-def run_demo(duration_s: float | None = None, headless: bool = True, speed: float = 20.0,
-             out_dir: str | None = None) -> int:
+def run_gvt_demo(duration_s: float | None = None, speed: float = 20.0,
+                 out_dir: str | None = None) -> int:
     """Replay the sample flight over UDP into a recorder; print the result. Returns 0 if
     the recording matches the source sample for sample."""
     sample = sample_flight_path()
@@ -86,3 +87,67 @@ def run_demo(duration_s: float | None = None, headless: bool = True, speed: floa
         print(describe_recording(got, stats=False))
     print(f"\nrecording: {out}")
     return 0 if ok else 1
+
+
+#: What the demo prints as it happens (the rest is in the dashboard and the recording).
+_SHOWN = {"zero_offset", "zero_band_enter", "zero_crossing", "zero_band_exit", "lco_onset",
+          "lco_end", "link", "data_gap"}
+
+
+def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: float = 1.0,
+             dashboard: str = "127.0.0.1:8050", scenario: str = "ht_clearance_lco",
+             out_dir: str | None = None, keep_serving: bool = True) -> int:
+    """Stream ``scenario`` over UDP on loopback into the monitor (recorder, detectors,
+    dashboard unless ``headless``) and print the detections as they happen.
+
+    ``duration_s``: wall time to run (default: the whole flight); ``speed``: multiple of
+    real time. With the dashboard, it stays up after the flight until Ctrl-C when
+    ``keep_serving``. Returns 0.
+    """
+    from .monitor import Monitor, open_source, stream_scenario
+    from .transfer import LinkRecorder
+
+    out_dir = Path(out_dir or tempfile.mkdtemp(prefix="lco-demo-"))
+    out = out_dir / "demo_flight.mcap"
+    src = open_source("udp://127.0.0.1:0", idle_timeout_s=3.0, duration_s=duration_s)
+    host, port = src.receiver.address
+    rec = LinkRecorder(out, receiver=src.receiver)
+    sinks = []
+    if not headless:
+        from .dashboard import build_app, serve_dashboard
+        from .live_state import LiveState
+
+        state = LiveState()
+        sinks.append(state)
+        h, _, p = dashboard.rpartition(":")
+        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry),
+                                 host=h or "127.0.0.1", port=int(p))
+        print(f"dashboard: {url}  (open it in a browser)", flush=True)
+    stop = threading.Event()
+    sender = threading.Thread(target=stream_scenario, args=(scenario, host, port),
+                              kwargs=dict(speed=speed, stop=stop), daemon=True)
+    print(f"streaming scenario {scenario} at {speed:g}x real time to udp://{host}:{port}; "
+          f"recording to {out}", flush=True)
+
+    def show(e):
+        if e.kind.value in _SHOWN:
+            print(f"  t = {e.t_ns / 1e9:7.2f} s  {e.kind.value:<16} {e.message}", flush=True)
+
+    sender.start()
+    try:
+        report = Monitor(src, recorder=rec, sinks=sinks, on_event=show).run()
+    finally:
+        stop.set()
+        src.receiver.close()
+    onsets = [e for e in report.events if e.kind.value == "lco_onset"]
+    crossings = [e for e in report.events if e.kind.value == "zero_crossing"]
+    print(f"\n{report}\n\ndetections: {len(crossings)} zero crossing(s), {len(onsets)} LCO "
+          f"onset(s){' (KNOCK IT OFF)' if onsets else ''}\nrecording: {out}", flush=True)
+    if sinks and keep_serving:
+        print("the dashboard stays up: Ctrl-C to stop", flush=True)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return 0

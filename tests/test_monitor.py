@@ -249,3 +249,33 @@ def test_port_in_use_and_unreadable_replay_are_clear_errors(tmp_path):
                           str(tmp_path / "y.mcap"), "--headless"], capture_output=True, text=True,
                          timeout=60)
     assert res.returncode == 2 and "Traceback" not in res.stderr and str(bad) in res.stderr
+
+
+def test_lco_demo_headless_prints_the_crossing_the_alarm_and_the_recording(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    lco = Path(sys.executable).parent / "lco"
+    res = subprocess.run([str(lco), "demo", "--headless", "--duration", "10", "--speed", "10"],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    assert "zero_crossing" in out and "KNOCK IT OFF" in out and "ZERO LOAD" in out
+    assert out.index("ZERO LOAD") < out.index("KNOCK IT OFF")
+    rec = out.strip().splitlines()[-1]
+    assert rec.startswith("recording: ")
+    with open_recording(rec.split(": ", 1)[1]) as r:
+        assert r.integrity.complete and r.events
+
+
+def test_lco_demo_gvt_replays_the_real_sample_bit_for_bit(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    lco = Path(sys.executable).parent / "lco"
+    res = subprocess.run([str(lco), "demo", "--gvt", "--duration", "5"], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "bit-exact" in res.stdout and "DIFFERENT" not in res.stdout
