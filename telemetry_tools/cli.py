@@ -55,6 +55,8 @@ def _cmd_send(args) -> int:
               file=sys.stderr)
     with UdpSender(host, port, registry=src.registry,
                    speed=None if args.speed == 0 else args.speed) as tx:
+        # every group announced before data: a monitor then knows every channel at once
+        tx.announce({g: (info.rate_hz, info.channel_names) for g, info in src.groups.items()})
         st = tx.send(src)
     print(f"sent {st.blocks} blocks in {st.packets} datagrams ({st.bytes_sent / 1e6:.2f} MB) "
           f"to udp://{host}:{port}, max lag behind schedule {st.max_lag_s * 1e3:.1f} ms")

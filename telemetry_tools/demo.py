@@ -109,7 +109,10 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
 
     out_dir = Path(out_dir or tempfile.mkdtemp(prefix="lco-demo-"))
     out = out_dir / "demo_flight.mcap"
-    src = open_source("udp://127.0.0.1:0", idle_timeout_s=3.0, duration_s=duration_s)
+    # the stream ends when the sender is done (a flight's own data gaps, 20 s between the
+    # ground run and the flight at real time, must not end it as an idle link would)
+    done = threading.Event()
+    src = open_source("udp://127.0.0.1:0", duration_s=duration_s, stop=done)
     host, port = src.receiver.address
     rec = LinkRecorder(out, receiver=src.receiver)
     sinks = []
@@ -124,8 +127,15 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
                                  host=h or "127.0.0.1", port=int(p))
         print(f"dashboard: {url}  (open it in a browser)", flush=True)
     stop = threading.Event()
-    sender = threading.Thread(target=stream_scenario, args=(scenario, host, port),
-                              kwargs=dict(speed=speed, stop=stop), daemon=True)
+
+    def send():
+        try:
+            stream_scenario(scenario, host, port, speed=speed, stop=stop)
+        finally:
+            time.sleep(0.5)  # the last datagrams on loopback
+            done.set()
+
+    sender = threading.Thread(target=send, daemon=True)
     print(f"streaming scenario {scenario} at {speed:g}x real time to udp://{host}:{port}; "
           f"recording to {out}", flush=True)
 

@@ -294,7 +294,7 @@ class Monitor:
 
 
 def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | None = None,
-                idle_timeout_s: float | None = None):
+                idle_timeout_s: float | None = None, stop=None):
     """A block source from ``udp://HOST:PORT``, ``sim:SCENARIO`` or ``replay:FLIGHT.mcap``.
 
     ``speed`` paces simulated and replayed data (multiple of real time; None or 0: as fast
@@ -313,7 +313,7 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
             rx = UdpReceiver(port, host)
         except TransportError as exc:  # its message names the address and what to do
             raise TransportError(f"--source {spec}: {exc}") from None
-        return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s)
+        return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, stop=stop)
     if spec.startswith("sim:"):
         from simulator import load_scenario
 

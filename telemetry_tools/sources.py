@@ -73,8 +73,9 @@ class RecordingSource:
 class UdpSource:
     """Live blocks from a :class:`~telemetry_tools.udp.UdpReceiver`.
 
-    Iteration ends after ``duration_s`` of wall time, or once ``idle_timeout_s`` passes
-    with no datagram after data has started, whichever comes first (both optional).
+    Iteration ends after ``duration_s`` of wall time, once ``idle_timeout_s`` passes with
+    no datagram after data has started, or when ``stop`` (a ``threading.Event``) is set,
+    whichever comes first (all optional); what the receiver holds is delivered first.
     Gaps and late packets are kept on the source (:attr:`gaps`, :attr:`late`) and are
     also passed to ``on_gap`` / ``on_late`` callbacks if given.
     """
@@ -83,7 +84,7 @@ class UdpSource:
                  idle_timeout_s: float | None = None, poll_s: float = 0.02,
                  on_gap: Callable[[DataGap], None] | None = None,
                  on_late: Callable[[Block], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, stop=None):
         self.receiver = receiver
         self._duration_s = duration_s
         self._idle_s = idle_timeout_s
@@ -91,6 +92,7 @@ class UdpSource:
         self.on_gap = on_gap    # settable: the monitor routes gaps and late packets
         self.on_late = on_late
         self._clock = clock
+        self._stop = stop
         self.gaps: list[DataGap] = []
         self.late: list[Block] = []
 
@@ -114,7 +116,8 @@ class UdpSource:
         n_rx = 0
         while True:
             now = self._clock()
-            if self._duration_s is not None and now - start >= self._duration_s:
+            stopped = self._stop is not None and self._stop.is_set()
+            if stopped or (self._duration_s is not None and now - start >= self._duration_s):
                 res = self.receiver.finish()
             else:
                 res = self.receiver.poll(self._poll_s)
@@ -122,7 +125,7 @@ class UdpSource:
             rx = self.receiver.stats.received
             if rx != n_rx:
                 n_rx, last_rx = rx, self._clock()
-            if self._duration_s is not None and now - start >= self._duration_s:
+            if stopped or (self._duration_s is not None and now - start >= self._duration_s):
                 return
             if (self._idle_s is not None and last_rx is not None
                     and self._clock() - last_rx >= self._idle_s):

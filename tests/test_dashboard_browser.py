@@ -59,7 +59,7 @@ def _fly(scenario, duration_s, speed, watch):
     from telemetry_tools.monitor import Monitor, open_source
 
     state = LiveState()
-    src = open_source("udp://127.0.0.1:0", idle_timeout_s=3.0)
+    src = open_source("udp://127.0.0.1:0", idle_timeout_s=10.0)  # > the flight's 20 s gap / 4
     port = src.receiver.address[1]
     http = _free_tcp_port()
     serve_dashboard(build_app(state, registry_of=lambda: src.registry), port=http)
@@ -82,7 +82,7 @@ def _fly(scenario, duration_s, speed, watch):
             proc.kill()
             proc.wait()
         drv.quit()
-        mon.join(15)  # the UDP source ends 3 s after the last datagram
+        mon.join(20)  # the UDP source ends 10 s after the last datagram
         src.receiver.close()
 
 
@@ -114,7 +114,7 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
         drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
         return seen, updates, points
 
-    seen, updates, points = _fly("ht_clearance_lco", 60, 8, watch)
+    seen, updates, points = _fly("ht_clearance_lco", 60, 4, watch)
     assert len(updates - {"", "0"}) >= 3, updates          # the charts were redrawn
     assert max(points) > 100                                 # with hinge-moment data
     assert "zero" in seen and "alarm" in seen, seen
