@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .blocks import Block
+from .blocks import Block, concat_blocks
 from .events import Event, EventKind
 
 __all__ = ["LiveState", "MonitorStatus", "Alarm", "Mark"]
@@ -70,6 +70,7 @@ class LiveState:
         self.window_ns = int(window_s * 1e9)
         self._lock = threading.Lock()
         self._groups: dict[str, deque] = {}
+        self._pending: dict[str, list[Block]] = {}
         self._events: deque = deque(maxlen=max_events)
         self._alarms: list[Alarm] = []
         self._marks: list[Mark] = []
@@ -80,16 +81,38 @@ class LiveState:
 
     # -- sink ---------------------------------------------------------------------------
 
+    #: Contiguous packets are joined into chunks of this length: the dashboard then reads a
+    #: few hundred chunks per window, not thousands of datagram-sized blocks.
+    CHUNK_NS = 250_000_000
+
     def blocks(self, blocks: list[Block]) -> None:
         with self._lock:
             for b in blocks:
-                dq = self._groups.setdefault(b.group, deque())
-                dq.append(b)
+                pend = self._pending.setdefault(b.group, [])
+                if pend and not (abs(b.t0_ns - pend[-1].end_ns) <= 1
+                                 and b.channels == pend[-1].channels
+                                 and b.rate_hz == pend[-1].rate_hz
+                                 and b.data.dtype == pend[-1].data.dtype):
+                    self._store(b.group)
+                    pend = self._pending.setdefault(b.group, [])
+                pend.append(b)
+                if pend[-1].end_ns - pend[0].t0_ns >= self.CHUNK_NS:
+                    self._store(b.group)
                 if self._latest_ns is None or b.end_ns > self._latest_ns:
                     self._latest_ns = b.end_ns
-                while dq and dq[0].end_ns < dq[-1].end_ns - self.window_ns:
-                    dq.popleft()
             self.version += 1
+
+    def _store(self, group: str) -> None:
+        pend = self._pending.pop(group, [])
+        if not pend:
+            return
+        dq = self._groups.setdefault(group, deque())
+        dq.append(concat_blocks(pend))
+        while dq and dq[0].end_ns < dq[-1].end_ns - self.window_ns:
+            dq.popleft()
+
+    def _held(self, group: str) -> list[Block]:
+        return list(self._groups.get(group, ())) + list(self._pending.get(group, ()))
 
     def events(self, events: list[Event]) -> None:
         with self._lock:
@@ -157,17 +180,22 @@ class LiveState:
     def channels(self) -> dict[str, str]:
         """Channel -> group of the data held."""
         with self._lock:
-            return {ch: g for g, dq in self._groups.items() if dq for ch in dq[-1].channels}
+            out = {}
+            for g in set(self._groups) | set(self._pending):
+                held = self._held(g)
+                if held:
+                    out.update({ch: g for ch in held[-1].channels})
+            return out
 
     def series(self, channel: str, since_ns: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(t_ns, values) of ``channel`` held, from ``since_ns`` on; gaps between blocks
         are kept as a NaN sample so that a chart breaks its line there."""
         with self._lock:
-            dq = next((dq for dq in self._groups.values() if dq and channel in dq[-1].channels),
-                      None)
-            if dq is None:
+            held = next((h for h in (self._held(g) for g in set(self._groups) | set(self._pending))
+                         if h and channel in h[-1].channels), None)
+            if held is None:
                 return np.zeros(0, np.int64), np.zeros(0)
-            blocks = [b for b in dq if since_ns is None or b.end_ns > since_ns]
+            blocks = [b for b in held if since_ns is None or b.end_ns > since_ns]
         blocks = [b for b in blocks if channel in b.channels]
         if not blocks:
             return np.zeros(0, np.int64), np.zeros(0)
