@@ -384,11 +384,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Commands that serve sockets (the dashboard, UDP): a browser that goes away must raise
+#: EPIPE in the server thread, never kill the process with SIGPIPE.
+_SERVERS = {"monitor", "demo", "stream", "send", "receive"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lco`` command."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if hasattr(signal, "SIGPIPE"):
+    if hasattr(signal, "SIGPIPE") and args.command not in _SERVERS:
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `lco info x | head` exits quietly
     try:
         return int(args.func(args) or 0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
@@ -35,3 +37,16 @@ def make_blocks(seed: int = 0, n_fast: int = 40, per_fast: int = 100, n_slow: in
 @pytest.fixture
 def blocks():
     return make_blocks()
+
+
+@pytest.fixture(autouse=True)
+def _keep_sigpipe():
+    """`lco` commands called in-process set SIGPIPE to its default (quit quietly on a
+    closed pipe); restore it so that a later test's server thread writing to a browser
+    that has gone gets EPIPE instead of killing the test process."""
+    if not hasattr(signal, "SIGPIPE"):
+        yield
+        return
+    old = signal.getsignal(signal.SIGPIPE)
+    yield
+    signal.signal(signal.SIGPIPE, old)
