@@ -37,3 +37,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_simulator.py
 	$(PY) benchmarks/bench_throughput.py
 	$(PY) benchmarks/bench_detection.py
+	$(PY) benchmarks/bench_monitor.py
