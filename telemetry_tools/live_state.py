@@ -220,9 +220,8 @@ class LiveState:
             t, y = t[keep], y[keep]
         return t, y
 
-    def gaps(self, group: str | None = None) -> list[tuple[int, int]]:
-        """Data gaps (start, end ns) within the window, from the events."""
+    def gaps(self) -> list[tuple[int, int]]:
+        """Data gaps between blocks (start, end ns) among the events held."""
         with self._lock:
             return [(e.t_ns, e.t_end_ns) for e in self._events
-                    if e.kind == EventKind.DATA_GAP and e.t_end_ns is not None
-                    and (group is None or group in e.message)]
+                    if e.kind == EventKind.DATA_GAP and e.t_end_ns is not None]

@@ -186,6 +186,8 @@ class Monitor:
         Each is wrapped in a :class:`QueuedSink`.
     max_hold_s : float
         See :data:`LIVE_HOLD_S`; None: replay semantics (events wait for their values).
+    on_event : callable, optional
+        Called with each event as it is raised (the CLI prints them).
     """
 
     def __init__(self, source, *, config: PipelineConfig | None = None, recorder=None,

@@ -171,7 +171,7 @@ FAST_CHARTS = ("hm", "surface", "airframe", "nz")
 SLOW_CHARTS = ("mach", "cas", "altitude", "spectrogram", "modal-time", "modal-nz")
 
 
-def _chart(state, chans, window_s, title, names, unit, **kw):
+def _chart(state, window_s, title, names, unit, **kw):
     t_end = state.latest_ns
     since = None if t_end is None else int(t_end - window_s * 1e9)
     traces = [(ch, *state.series(ch, since)) for ch in names]
@@ -188,11 +188,11 @@ def render_fast(state: LiveState, window_s: float, registry) -> list:
     g = status.guidance.get(hm[0]) if status is not None and hm else None
     band = (g.offset_nm, g.band_nm) if g is not None else None  # in the gauge's units
     figs = [
-        _chart(state, chans, window_s, "Hinge moment", hm, "N·m", zero=band[0] if band else None,
+        _chart(state, window_s, "Hinge moment", hm, "N·m", zero=band[0] if band else None,
                band=(band[0] - band[1], band[0] + band[1]) if band else None),
-        _chart(state, chans, window_s, "Surface accelerations", chans["surface"], "g"),
-        _chart(state, chans, window_s, "Airframe accelerations", chans["airframe"], "g"),
-        _chart(state, chans, window_s, "Nz", chans["nz"], "g"),
+        _chart(state, window_s, "Surface accelerations", chans["surface"], "g"),
+        _chart(state, window_s, "Airframe accelerations", chans["airframe"], "g"),
+        _chart(state, window_s, "Nz", chans["nz"], "g"),
     ]
     gv = fg.guidance_view(g)
     av = fg.alarm_view(state.alarm)
@@ -205,9 +205,9 @@ def render_fast(state: LiveState, window_s: float, registry) -> list:
 def render_slow(state: LiveState, window_s: float, registry) -> list:
     """Figures of SLOW_CHARTS and the event-log rows."""
     chans = panel_channels(state.channels(), registry)
-    figs = [_chart(state, chans, window_s, "Mach", chans["mach"], "-"),
-            _chart(state, chans, window_s, "CAS", chans["cas"], "kt"),
-            _chart(state, chans, window_s, "Altitude", chans["altitude"], "ft")]
+    figs = [_chart(state, window_s, "Mach", chans["mach"], "-"),
+            _chart(state, window_s, "CAS", chans["cas"], "kt"),
+            _chart(state, window_s, "Altitude", chans["altitude"], "ft")]
     t_end = state.latest_ns
     since = None if t_end is None else int(t_end - window_s * 1e9)
     surf = chans["surface"][:1]

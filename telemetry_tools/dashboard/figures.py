@@ -40,7 +40,8 @@ def minmax_decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     pad = n_bins * k - n
     Y = np.concatenate([y, np.full(pad, np.nan)]).reshape(n_bins, k)
     nan = np.isnan(Y)
-    nan[-1, k - pad:] = False if pad else nan[-1, k - pad:]  # padding is not a gap
+    if pad:
+        nan[-1, k - pad:] = False  # padding is not a gap
     valid = ~np.isnan(Y)
     has = valid.any(axis=1)
     i_min = np.argmin(np.where(valid, Y, np.inf), axis=1)
