@@ -14,7 +14,8 @@ from simulator import load_scenario  # noqa: E402
 from telemetry_tools import Block  # noqa: E402
 from telemetry_tools.dashboard import figures as fg  # noqa: E402
 from telemetry_tools.dashboard.app import (FAST_CHARTS, SLOW_CHARTS, build_app,  # noqa: E402
-                                           panel_channels, render_fast, render_slow)
+                                           panel_channels, render_fast, render_slow,
+                                           stream_chart)
 from telemetry_tools.events import Event, EventKind, Quantity, Severity  # noqa: E402
 from telemetry_tools.live_state import LiveState  # noqa: E402
 from telemetry_tools.monitor import Monitor  # noqa: E402
@@ -41,6 +42,93 @@ def test_minmax_decimation_never_loses_a_peak_or_a_gap():
         assert np.nanmax(yd[sel]) == np.nanmax(seg) and np.nanmin(yd[sel]) == np.nanmin(seg)
     short_t, short_y = fg.minmax_decimate(t[:500], y[:500], 1000)
     assert np.array_equal(short_y, y[:500])
+
+
+def _bins_by_loop(t, y, bin_ns):
+    """Reference for minmax_bins: each bin's first minimum, first maximum and first NaN."""
+    keep = []
+    b = t // bin_ns
+    for k in np.unique(b):
+        i = np.flatnonzero(b == k)
+        seg = y[i]
+        ok = ~np.isnan(seg)
+        if ok.any():
+            keep += [i[ok][np.argmin(seg[ok])], i[ok][np.argmax(seg[ok])]]
+        if (~ok).any():
+            keep.append(i[~ok][0])
+    keep = np.unique(keep)
+    return t[keep], y[keep]
+
+
+def test_fixed_bins_match_a_loop_and_decimating_in_pieces_equals_whole():
+    rng = np.random.default_rng(21)
+    t = np.cumsum(rng.integers(400_000, 600_000, 30_000))   # jittered 2 kHz
+    y = rng.standard_normal(len(t))
+    y[rng.integers(0, len(t), 40)] = np.nan
+    y[7_000] = 9.0
+    y[100:200] = 1.5                                          # ties: the first one is kept
+    bin_ns = fg.bin_width_ns(10.0)
+    td, yd = fg.minmax_bins(t, y, bin_ns)
+    rt, ry = _bins_by_loop(t, y, bin_ns)
+    assert np.array_equal(td, rt) and np.array_equal(yd, ry, equal_nan=True)
+    assert np.nanmax(yd) == 9.0
+    assert np.isnan(yd).sum() == len(np.unique((t // bin_ns)[np.isnan(y)]))  # a NaN per bin
+    # pieces cut anywhere, each decimated over its own bins, join to the whole
+    cuts = np.sort(rng.integers(0, int(t[-1]), 25))
+    last, pt, py = -1, [], []
+    for c in list(cuts) + [int(t[-1]) + bin_ns]:
+        sel = t < c
+        k_last = int(c // bin_ns) - 1  # bins complete before the cut
+        a, b = fg.minmax_bins(t[sel], y[sel], bin_ns, last + 1, k_last)
+        pt.append(a)
+        py.append(b)
+        last = max(last, k_last)
+    assert np.array_equal(np.concatenate(pt), td)
+    assert np.array_equal(np.concatenate(py), yd, equal_nan=True)
+
+
+def test_streamed_chart_equals_a_full_redraw_and_sends_only_new_bins():
+    """A browser emulated with extendTraces semantics (append, keep the last maxPoints):
+    after a flight streamed in packets, it holds exactly what a full redraw draws."""
+    rng = np.random.default_rng(22)
+    st = LiveState(window_s=60.0)
+    blocks = []
+    for k in range(800):  # 40 s of 2 kHz in 50 ms packets, a 1 s gap at 20 s
+        t0 = k * 50_000_000 + (1_000_000_000 if k >= 400 else 0)
+        blocks.append(Block("fast", k, t0, 2000.0, ("a_g", "b_g"),
+                            rng.standard_normal((100, 2))))
+    window = 10.0
+    shown = None
+    n_full = n_ext = 0
+    sizes = []
+    for i in range(0, len(blocks), 5):   # the monitor delivers; the browser polls between
+        st.blocks(blocks[i:i + 5])
+        u = stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, shown and shown["have"])
+        if u.figure is not None:
+            n_full += 1
+            shown = {"x": [list(d["x"]) for d in u.figure["data"][:2]],
+                     "y": [list(d["y"]) for d in u.figure["data"][:2]]}
+        elif u.extend is not None:
+            n_ext += 1
+            upd, idx, max_points = u.extend
+            for j, x, y in zip(idx, upd["x"], upd["y"]):
+                shown["x"][j] = (shown["x"][j] + list(x))[-max_points:]
+                shown["y"][j] = (shown["y"][j] + list(y))[-max_points:]
+                sizes.append(len(x))
+        shown["have"] = u.have
+    assert n_full == 1 and n_ext > 100  # the first draw, then only new bins
+    assert max(sizes) <= 3 * 5 * 50 // 20 + 3   # only the bins the new packets completed
+    ref = stream_chart(st, "Acc", ["a_g", "b_g"], "g", window).figure
+    left = ref["layout"]["xaxis"]["range"][0]
+    for j in range(2):
+        x = np.array(shown["x"][j])
+        y = np.array(shown["y"][j], dtype=float)
+        sel = x >= left
+        assert np.array_equal(x[sel], np.asarray(ref["data"][j]["x"]))
+        assert np.array_equal(y[sel], np.asarray(ref["data"][j]["y"]), equal_nan=True)
+    # a test-point mark changes the layout: the next update is a full redraw
+    st.mark("TP 1")
+    assert stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, shown["have"]).figure
 
 
 def test_strip_chart_band_zero_gaps_and_marks():
@@ -130,7 +218,9 @@ def flown_state():
 def test_render_shows_zero_load_the_alarm_and_every_panel(flown_state):
     state, src = flown_state
     fast = render_fast(state, 30, src.registry)
-    figs, (g_text, g_style, a_text, a_style, link) = fast[:len(FAST_CHARTS)], fast[len(FAST_CHARTS):]
+    figs = fast.figures
+    g_text, g_style, a_text, a_style, link = (fast.guidance_text, fast.guidance_style,
+                                              fast.alarm_text, fast.alarm_style, fast.link)
     assert [f["layout"]["title"]["text"] for f in figs] == [
         "Hinge moment", "Surface accelerations", "Airframe accelerations", "Nz"]
     hm = figs[0]

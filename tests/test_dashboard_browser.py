@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 webdriver = pytest.importorskip("selenium.webdriver")
@@ -106,17 +107,27 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
             if "KNOCK IT OFF" in a and "alarm" not in seen:
                 seen["alarm"] = time.monotonic()
                 drv.save_screenshot(str(ARTIFACTS / "dashboard_b_lco_alarm.png"))
-            n = drv.execute_script(
+            points.append(drv.execute_script(
                 "var g = document.querySelector('#hm .js-plotly-plot');"
-                "return g && g.data && g.data.length ? g.data[0].x.length : 0;")
-            points.append(n)
+                "if (!(g && g.data && g.data.length && g.data[0].x.length)) return [0, 0, 0];"
+                "var x = g.data[0].x; return [x.length, x[x.length - 1],"
+                " g._fullLayout.xaxis.range[1]];"))
             time.sleep(0.2)
         drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
         return seen, updates, points
 
     seen, updates, points = _fly("ht_clearance_lco", 60, 4, watch)
-    assert len(updates - {"", "0"}) >= 3, updates          # the charts were redrawn
-    assert max(points) > 100                                 # with hinge-moment data
+    assert len(updates - {"", "0"}) >= 3, updates          # the charts were updated
+    n, x_last, x_right = np.array(points, dtype=float).T
+    assert n.max() > 100                                     # with hinge-moment data
+    # streamed: the browser's own trace grows at its end (extendData) and the x range
+    # follows it, while full redraws stay few (first draw, ground zero, gaps, the band)
+    moved = x_last[n > 0]
+    assert len(np.unique(moved)) >= 4 and np.all(np.diff(moved) >= 0), moved
+    assert np.all(np.abs(x_right - x_last)[n > 0] < 1.0), (x_right, x_last)
+    last = max(updates - {"", "0"}, key=lambda u: int(u.split()[0]))
+    n_upd, n_full = int(last.split()[0]), int(last.split("(")[1].split()[0])
+    assert n_full < 0.25 * n_upd * len(("hm", "surface", "airframe", "nz")), last
     assert "zero" in seen and "alarm" in seen, seen
     assert seen["zero"] <= seen["alarm"]                     # ZERO LOAD, then the alarm
 

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import dataclass
+
+import numpy as np
 
 import dash
 from dash import Input, Output, State, dash_table, dcc, html
@@ -13,8 +16,8 @@ from ..detector_base import FLIGHT_KEYS
 from ..live_state import LiveState
 from . import figures as fg
 
-__all__ = ["build_app", "render", "render_fast", "render_slow", "serve_dashboard",
-           "panel_channels"]
+__all__ = ["build_app", "render", "render_fast", "render_slow", "stream_chart",
+           "serve_dashboard", "panel_channels", "ChartUpdate", "FastRender"]
 
 _BANNER = {"padding": "10px 14px", "fontSize": "22px", "fontWeight": "bold",
            "color": "white", "background": "#dc3545", "borderRadius": "4px"}
@@ -48,7 +51,7 @@ def panel_channels(channels: dict[str, str], registry=None) -> dict[str, list[st
 
 
 def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO monitor",
-              update_ms: int = 250, slow_ms: int = 1000) -> dash.Dash:
+              update_ms: int = 200, slow_ms: int = 1000) -> dash.Dash:
     """The dashboard over ``state``; ``registry_of()`` gives the channel registry once the
     stream is known (UDP channels are learnt from the sender)."""
     app = dash.Dash(__name__, title=title, update_title=None)
@@ -93,7 +96,9 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         dcc.Interval(id="tick-slow", interval=slow_ms),
         # what this browser last applied: a response it dropped (a newer tick overtook it)
         # is drawn again at the next tick instead of being skipped as already sent
-        dcc.Store(id="seen", data=[-1, None, 0]),
+        dcc.Store(id="seen", data={}),
+        # new min/max bins for the strip charts, applied in the browser (_STREAM_JS)
+        dcc.Store(id="stream"), dcc.Store(id="stream-done"),
         dcc.Store(id="seen-slow", data=[-1, None, 0]),
         # one request in flight per part: a tick while the last one is out is skipped, so
         # no response is ever overtaken (and dropped) by a newer one
@@ -116,19 +121,41 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
             return out
 
     @app.callback([Output(i, "figure") for i in FAST_CHARTS]
-                  + [Output("guidance", "children"), Output("guidance", "style"),
+                  + [Output("stream", "data"),
+                     Output("guidance", "children"), Output("guidance", "style"),
                      Output("alarm", "children"), Output("alarm", "style"),
                      Output("link", "children"), Output("updates", "children"),
                      Output("seen", "data"), Output("busy", "data", allow_duplicate=True)],
                   Input("go", "data"), State("window", "value"), State("seen", "data"),
                   prevent_initial_call=True)
     def _update(_n, window_s, seen):
+        # seen: what this browser holds (state version, window, updates, full redraws, and
+        # per chart the layout signature and last bin streamed), so each browser is sent
+        # only the bins it does not have
         version = state.version
-        if seen and seen[0] == version and seen[1] == window_s:
-            return [dash.no_update] * (len(FAST_CHARTS) + 7) + [False]
-        n_upd = (seen[2] if seen else 0) + 1
-        return cached("fast", version, window_s, render_fast) + [
-            str(n_upd), [version, window_s, n_upd], False]
+        seen = seen or {}
+        n_out = len(FAST_CHARTS) + 8
+        if seen.get("v") == version and seen.get("w") == window_s:
+            return [dash.no_update] * n_out + [False]
+        have = seen.get("charts") if seen.get("w") == window_s else None
+        f = render_fast(state, window_s, registry_of(), have)
+        n_upd = seen.get("n", 0) + 1
+        n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
+        nu = dash.no_update
+        stream = {"range": f.x_range_s,
+                  "extend": {cid: c.extend for cid, c in zip(FAST_CHARTS, f.charts)
+                             if c.extend is not None},
+                  "follow": [cid for cid, c in zip(FAST_CHARTS, f.charts)
+                             if c.figure is None and c.extend is None]}
+        return ([nu if c.figure is None else c.figure for c in f.charts]
+                + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
+                   f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)",
+                   {"v": version, "w": window_s, "n": n_upd, "full": n_full,
+                    "charts": {cid: c.have for cid, c in zip(FAST_CHARTS, f.charts)}},
+                   False])
+
+    app.clientside_callback(_STREAM_JS, Output("stream-done", "data"), Input("stream", "data"),
+                            prevent_initial_call=True)
 
     @app.callback([Output(i, "figure") for i in SLOW_CHARTS]
                   + [Output("events", "data"), Output("seen-slow", "data"),
@@ -165,6 +192,34 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
     return app
 
 
+#: Applies a streamed update in the browser: each chart's new bins are appended to its traces
+#: (keeping the last maxPoints, as extendData does) and its x range moved, in one
+#: ``Plotly.update`` per chart. Dash's extendData prop costs three redraws per chart (extend,
+#: a re-render of the synced figure prop, the range relayout): 25-90 ms each in a software-
+#: rendered browser, more than a 4 Hz tick allows for four charts.
+_STREAM_JS = """function(s) {
+    var nu = window.dash_clientside.no_update;
+    if (!s || !window.Plotly) { return nu; }
+    var gd_of = function(id) { return document.querySelector('#' + id + ' .js-plotly-plot'); };
+    Object.keys(s.extend).forEach(function(id) {
+        var gd = gd_of(id), e = s.extend[id];
+        if (!(gd && gd.data)) { return; }
+        var upd = e[0], idx = e[1], max = e[2], xs = [], ys = [];
+        idx.forEach(function(j, k) {
+            xs.push(Array.from(gd.data[j].x || []).concat(upd.x[k]).slice(-max));
+            ys.push(Array.from(gd.data[j].y || []).concat(upd.y[k]).slice(-max));
+        });
+        Plotly.update(gd, {x: xs, y: ys}, s.range ? {'xaxis.range': s.range} : {}, idx);
+    });
+    if (s.range) {
+        s.follow.forEach(function(id) {
+            var gd = gd_of(id);
+            if (gd && gd._fullLayout) { Plotly.relayout(gd, {'xaxis.range': s.range}); }
+        });
+    }
+    return nu;
+}"""
+
 #: Redrawn at every tick (4 Hz): what the engineer watches during a test point.
 FAST_CHARTS = ("hm", "surface", "airframe", "nz")
 #: Redrawn once a second: flight condition, spectrogram, modal trends (and the event log).
@@ -179,27 +234,119 @@ def _chart(state, window_s, title, names, unit, **kw):
                           gaps=state.gaps(), marks=state.marks, **kw)
 
 
-def render_fast(state: LiveState, window_s: float, registry) -> list:
-    """Strip charts of FAST_CHARTS, guidance text and style, alarm text and style, link
-    health: a pure function of the state, testable without a browser."""
+@dataclass(frozen=True)
+class ChartUpdate:
+    """What one strip chart needs: a full ``figure`` or an ``extend`` (Dash ``extendData``:
+    ``[{"x": [...], "y": [...]}, trace indices, max points]``), or neither when nothing new
+    is complete; ``have`` is what the browser holds afterwards (layout signature and the
+    last bin sent per trace), handed back at the next update."""
+
+    figure: dict | None
+    extend: list | None
+    have: dict
+
+
+@dataclass(frozen=True)
+class FastRender:
+    """The 4 Hz part of the dashboard (:func:`render_fast`)."""
+
+    charts: tuple            # ChartUpdate per FAST_CHARTS
+    x_range_s: list | None   # [left, right] of every strip chart
+    guidance_text: str
+    guidance_style: dict
+    alarm_text: str
+    alarm_style: dict
+    link: str
+
+    @property
+    def figures(self) -> list:
+        return [c.figure for c in self.charts]
+
+
+#: Points a browser keeps per streamed trace (``maxPoints``): a window's bins at up to three
+#: points each (minimum, maximum, a gap), so the visible window is always complete.
+def _max_points(window_s: float) -> int:
+    return 3 * int(round(window_s * 1e9 / fg.bin_width_ns(window_s))) + 3
+
+
+def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float,
+                 have: dict | None = None, **kw) -> ChartUpdate:
+    """One strip chart as a full figure, or as the min/max bins completed since ``have``.
+
+    Bins are fixed in time (:func:`~.figures.minmax_bins`) and only complete bins are sent,
+    so the streamed points are exactly those a full redraw would draw. A redraw is sent when
+    the layout changes (window, channels, band, gaps or marks in view) or the browser is
+    more than a window behind.
+    """
+    names = list(names)
+    t_end = state.latest_ns
+    bin_ns = fg.bin_width_ns(window_s)
+    window_ns = int(round(window_s * 1e9))
+    if t_end is None:
+        fig = fg.strip_chart(title, [(ch, [], []) for ch in names], t_end_ns=None,
+                             window_s=window_s, unit=unit, max_points=None, **kw)
+        return ChartUpdate(fig, None, {"sig": None, "bins": {}})
+    left = t_end - window_ns
+    gaps = [g for g in state.gaps() if g[1] >= left]
+    marks = [m for m in state.marks if m.t_ns >= left]
+    sig = repr((window_s, names, kw, gaps, [(m.t_ns, m.label) for m in marks]))
+    first = left // bin_ns
+    bins = dict((have or {}).get("bins") or {})
+    stream = (have is not None and have.get("sig") == sig and set(bins) == set(names)
+              and min(bins.values(), default=first) >= first - 1)
+    xs, ys, traces = [], [], []
+    for ch in names:
+        after = bins[ch] if stream else first - 1
+        t, y = state.series(ch, since_ns=(after + 1) * bin_ns)
+        last = after if len(t) == 0 else max(after, int(t[-1] // bin_ns) - 1)
+        td, yd = fg.minmax_bins(t, y, bin_ns, after + 1, last)
+        bins[ch] = last
+        xs.append(np.round(td / 1e9, 4))
+        ys.append(yd)
+        traces.append((ch, td, yd))
+    have = {"sig": sig, "bins": bins}
+    if not stream:
+        fig = fg.strip_chart(title, traces, t_end_ns=t_end, window_s=window_s, unit=unit,
+                             gaps=gaps, marks=marks, max_points=None, **kw)
+        return ChartUpdate(fig, None, have)
+    if not any(len(x) for x in xs):
+        return ChartUpdate(None, None, have)
+    return ChartUpdate(None, [{"x": xs, "y": ys}, list(range(len(names))),
+                              _max_points(window_s)], have)
+
+
+def render_fast(state: LiveState, window_s: float, registry,
+                have: dict | None = None) -> FastRender:
+    """Strip charts of FAST_CHARTS (full, or streamed from what the browser ``have``s: chart
+    id -> :attr:`ChartUpdate.have`), guidance, alarm and link health: a pure function of
+    the state, testable without a browser."""
+    have = have or {}
     chans = panel_channels(state.channels(), registry)
     hm = chans["hinge_moment"]
     status = state.latest_status
     g = status.guidance.get(hm[0]) if status is not None and hm else None
     band = (g.offset_nm, g.band_nm) if g is not None else None  # in the gauge's units
-    figs = [
-        _chart(state, window_s, "Hinge moment", hm, "N·m", zero=band[0] if band else None,
-               band=(band[0] - band[1], band[0] + band[1]) if band else None),
-        _chart(state, window_s, "Surface accelerations", chans["surface"], "g"),
-        _chart(state, window_s, "Airframe accelerations", chans["airframe"], "g"),
-        _chart(state, window_s, "Nz", chans["nz"], "g"),
-    ]
+    hm_kw = {}
+    if band:
+        # rounded: the band moves with each ground-zero estimate, a redraw needs a real move
+        zero, half = float(f"{band[0]:.4g}"), float(f"{band[1]:.4g}")
+        hm_kw = {"zero": zero, "band": (zero - half, zero + half)}
+    specs = (("hm", "Hinge moment", hm, "N·m", hm_kw),
+             ("surface", "Surface accelerations", chans["surface"], "g", {}),
+             ("airframe", "Airframe accelerations", chans["airframe"], "g", {}),
+             ("nz", "Nz", chans["nz"], "g", {}))
+    charts = tuple(stream_chart(state, title, names, unit, window_s, have.get(cid), **kw)
+                   for cid, title, names, unit, kw in specs)
+    t_end = state.latest_ns
+    x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
+                                          round(t_end / 1e9, 4)]
     gv = fg.guidance_view(g)
     av = fg.alarm_view(state.alarm)
     g_style = {"fontSize": "20px", "padding": "8px", "color": "white", "background": gv.colour,
                "borderRadius": "4px", "margin": "6px 0"}
     a_style = dict(_BANNER) if av.visible else {"display": "none"}
-    return figs + [gv.text, g_style, av.text, a_style, fg.link_view(status)]
+    return FastRender(charts, x_range, gv.text, g_style, av.text, a_style,
+                      fg.link_view(status))
 
 
 def render_slow(state: LiveState, window_s: float, registry) -> list:
@@ -226,14 +373,14 @@ def render_slow(state: LiveState, window_s: float, registry) -> list:
 
 
 def render(state: LiveState, window_s: float, registry) -> list:
-    """Everything the dashboard draws (fast and slow parts)."""
-    return render_fast(state, window_s, registry) + render_slow(state, window_s, registry)
+    """Everything the dashboard draws as full figures and texts (fast and slow parts)."""
+    f = render_fast(state, window_s, registry)
+    return f.figures + [f.guidance_text, f.guidance_style, f.alarm_text, f.alarm_style,
+                        f.link] + render_slow(state, window_s, registry)
 
 
 def _modal_rows(state: LiveState) -> list[tuple]:
     """(t_s, Nz at t, mode, f, sigma_f, zeta, sigma_zeta) of each modal estimate event."""
-    import numpy as np
-
     rows = []
     t_nz, nz = state.series("nz_g")
     for e in state.event_list():

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-__all__ = ["minmax_decimate", "strip_chart", "GuidanceView", "guidance_view", "AlarmView",
+__all__ = ["minmax_decimate", "minmax_bins", "bin_width_ns", "strip_chart", "GuidanceView", "guidance_view", "AlarmView",
            "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
            "link_view", "MAX_POINTS"]
 
@@ -53,9 +53,57 @@ def minmax_decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     return t[idx], y[idx]
 
 
+def bin_width_ns(window_s: float, max_points: int = MAX_POINTS) -> int:
+    """Width of the min/max bins of a strip chart showing ``window_s`` in ``max_points``."""
+    return max(1, int(round(window_s * 1e9 / max(1, max_points // 2))))
+
+
+def minmax_bins(t_ns: np.ndarray, y: np.ndarray, bin_ns: int, first_bin: int | None = None,
+                last_bin: int | None = None):
+    """Min/max decimation on bins fixed in time (bin ``k`` is ``[k, k + 1) * bin_ns``).
+
+    Each bin from ``first_bin`` to ``last_bin`` (inclusive; None: unbounded) keeps its
+    minimum and maximum sample, in time order, and its first NaN sample (a gap) so that the
+    line breaks there. Because the bins do not move with the data, decimating a record in
+    pieces gives exactly the points of decimating it whole: the dashboard streams the new
+    complete bins with ``extendData`` instead of redrawing the window.
+
+    Returns ``(t_ns, y)``.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    y = np.asarray(y, dtype=float)
+    b = t // bin_ns
+    keep = np.ones(len(t), dtype=bool)
+    if first_bin is not None:
+        keep &= b >= first_bin
+    if last_bin is not None:
+        keep &= b <= last_bin
+    if not keep.all():
+        t, y, b = t[keep], y[keep], b[keep]
+    n = len(t)
+    if n == 0:
+        return t, y
+    starts = np.flatnonzero(np.concatenate([[True], b[1:] != b[:-1]]))  # t is sorted
+    sizes = np.diff(np.concatenate([starts, [n]]))
+    nan = np.isnan(y)
+    pos = np.arange(n)
+
+    def first_where(hit):  # index of each bin's first True (n when none)
+        return np.minimum.reduceat(np.where(hit, pos, n), starts)
+
+    lo = np.where(nan, np.inf, y)
+    hi = np.where(nan, -np.inf, y)
+    i_min = first_where(lo == np.repeat(np.minimum.reduceat(lo, starts), sizes))
+    i_max = first_where(hi == np.repeat(np.maximum.reduceat(hi, starts), sizes))
+    i_nan = first_where(nan)
+    has = ~np.logical_and.reduceat(nan, starts)
+    idx = np.unique(np.concatenate([i_min[has], i_max[has], i_nan[i_nan < n]]))
+    return t[idx], y[idx]
+
+
 def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, unit: str,
                 band: tuple[float, float] | None = None, zero: float | None = None,
-                gaps=(), marks=(), max_points: int = MAX_POINTS) -> dict:
+                gaps=(), marks=(), max_points: int | None = MAX_POINTS) -> dict:
     """A strip chart of the last ``window_s`` seconds, as a plotly figure dict (plain
     dicts: building ``graph_objects`` with validation costs more than the data at 4 Hz).
 
@@ -72,6 +120,8 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
         Data gaps, hatched.
     marks : iterable of Mark
         Operator's test-point marks, as labelled vertical lines.
+    max_points : int or None
+        Points per trace after :func:`minmax_decimate`; None: the traces come decimated.
     """
     traces = list(traces)
     data, shapes, notes = [], [], []
@@ -82,7 +132,7 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
         if x0 is not None and len(t_ns):
             keep = t_ns >= (x0 * 1e9)
             t_ns, y = t_ns[keep], y[keep]
-        td, yd = minmax_decimate(t_ns, y, max_points)
+        td, yd = (t_ns, y) if max_points is None else minmax_decimate(t_ns, y, max_points)
         data.append({"type": "scatter", "mode": "lines", "name": name, "line": {"width": 1},
                      "x": np.round(np.asarray(td) / 1e9, 4), "y": yd, "connectgaps": False})
     if band is not None:
