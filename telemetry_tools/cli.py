@@ -208,7 +208,8 @@ def _cmd_monitor(args) -> int:
         state = LiveState()
         sinks.append(state)
         host, _, port = args.dashboard.rpartition(":")
-        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry),
+        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry,
+                                           replay=getattr(src, "control", None)),
                                  host=host or "127.0.0.1", port=int(port))
         print(f"dashboard: {url}", flush=True)
 

@@ -78,6 +78,8 @@ class LiveState:
         self._latest_ns: int | None = None
         self.n_events = 0
         self.version = 0  # bumped on every change: a view redraws only when it moved
+        self.epoch = 0    # bumped when time goes back (a replay seek, a sender restart)
+        self._group_end: dict[str, int] = {}
 
     # -- sink ---------------------------------------------------------------------------
 
@@ -88,6 +90,14 @@ class LiveState:
     def blocks(self, blocks: list[Block]) -> None:
         with self._lock:
             for b in blocks:
+                if b.t0_ns < self._group_end.get(b.group, b.t0_ns) - 1:
+                    # time went back: the window starts again (events and marks stay)
+                    self._groups.clear()
+                    self._pending.clear()
+                    self._group_end.clear()
+                    self._latest_ns = None
+                    self.epoch += 1
+                self._group_end[b.group] = b.end_ns
                 pend = self._pending.setdefault(b.group, [])
                 if pend and not (abs(b.t0_ns - pend[-1].end_ns) <= 1
                                  and b.channels == pend[-1].channels

@@ -208,6 +208,9 @@ class Monitor:
         if recorder is not None and hasattr(source, "on_gap"):
             source.on_gap = self._on_gap
             source.on_late = recorder.late
+        if hasattr(source, "on_seek"):
+            source.on_seek = self._on_seek
+        self.n_seeks = 0
 
     @property
     def sink_drops(self) -> dict[str, tuple[int, int]]:
@@ -217,6 +220,17 @@ class Monitor:
         ev = gap.to_event()
         self.recorder.gap(gap)
         self._publish([ev], record=False)
+
+    def _on_seek(self, t_ns: int) -> None:
+        # detector state (filters, crossings, modal fits) does not carry across a jump in
+        # time: they restart, and the log says so
+        if self.pipeline is not None:
+            self._publish(self.pipeline.finish())  # the played segment ends at the jump
+            self.pipeline = None
+        self.n_seeks += 1
+        self._publish([Event(EventKind.NOTE, int(t_ns), "monitor", Severity.INFO, (),
+                             f"replay seek to t = {t_ns / 1e9:.1f} s: detectors restarted "
+                             f"(their state does not carry across a jump)")])
 
     def _publish(self, events: list[Event], record: bool = True) -> None:
         if not events:
@@ -300,7 +314,8 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
     """A block source from ``udp://HOST:PORT``, ``sim:SCENARIO`` or ``replay:FLIGHT.mcap``.
 
     ``speed`` paces simulated and replayed data (multiple of real time; None or 0: as fast
-    as possible); UDP data comes at the sender's pace. ``duration_s``: wall time for UDP,
+    as possible); UDP data comes at the sender's pace. A paced replay carries a
+    :class:`~telemetry_tools.sources.ReplayControl` (``source.control``: pause, speed, seek). ``duration_s``: wall time for UDP,
     flight time for a simulation. Errors name the source and what to do.
     """
     from .errors import ConfigError, TransportError
@@ -323,9 +338,11 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
 
         return SimulatorSource(load_scenario(spec[4:]), speed=pace, duration_s=duration_s)
     if spec.startswith("replay:"):
-        from .sources import RecordingSource
+        from .sources import RecordingSource, ReplayControl
 
-        return RecordingSource(spec[7:], speed=pace)  # errors name the file and the fault
+        # a paced replay can be paused, sped up and sought (the dashboard's replay controls)
+        return RecordingSource(spec[7:], speed=pace,  # errors name the file and the fault
+                               control=ReplayControl(pace) if pace else None)
     raise ConfigError(f"--source {spec!r}: write udp://HOST:PORT, sim:SCENARIO (see `lco "
                       f"scenarios`) or replay:FLIGHT.mcap")
 

@@ -8,7 +8,10 @@ whatever consumes blocks does not know which it got.
 
 from __future__ import annotations
 
+import math
+import threading
 import time
+from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator, Protocol, Sequence, runtime_checkable
 
 from .blocks import Block
@@ -18,7 +21,7 @@ from .metadata import FlightMetadata
 from .udp import DataGap, LinkStats, UdpReceiver
 
 __all__ = ["BlockSource", "RecordingSource", "UdpSource", "SimulatorSource", "paced",
-           "interleave"]
+           "interleave", "ReplayControl", "ReplayStatus"]
 
 
 @runtime_checkable
@@ -28,6 +31,125 @@ class BlockSource(Protocol):
     registry: ChannelRegistry
 
     def __iter__(self) -> Iterator[Block]: ...
+
+
+@dataclass(frozen=True)
+class ReplayStatus:
+    """Where a controlled replay is: data times in ns, speed as a multiple of real time."""
+
+    paused: bool
+    speed: float
+    position_ns: int | None
+    start_ns: int | None
+    end_ns: int | None
+    n_seeks: int
+
+
+class ReplayControl:
+    """Pause, speed and seek of a paced replay, set from another thread (the dashboard's).
+
+    The replay reads the control before each block and waits on it, so a change takes
+    effect within one block; pacing restarts from the current block after any change.
+    """
+
+    SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+    def __init__(self, speed: float = 1.0):
+        self._cv = threading.Condition()
+        self._speed = self._check_speed(speed)
+        self._paused = False
+        self._seek: int | None = None
+        self._generation = 0          # bumped on every change: the pacer re-references
+        self.position_ns: int | None = None
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.n_seeks = 0
+
+    @staticmethod
+    def _check_speed(speed) -> float:
+        speed = float(speed)
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"replay speed {speed!r}: give a multiple of real time > 0 "
+                             f"(e.g. {ReplayControl.SPEEDS})")
+        return speed
+
+    def _change(self, **kw) -> None:
+        with self._cv:
+            for k, v in kw.items():
+                setattr(self, k, v)
+            self._generation += 1
+            self._cv.notify_all()
+
+    def pause(self) -> None:
+        self._change(_paused=True)
+
+    def resume(self) -> None:
+        self._change(_paused=False)
+
+    def set_speed(self, speed: float) -> None:
+        self._change(_speed=self._check_speed(speed))
+
+    def seek(self, t_ns: int) -> None:
+        """Go on from data time ``t_ns`` (clamped to the recording)."""
+        t = int(t_ns)
+        if self.start_ns is not None:
+            t = max(self.start_ns, min(t, self.end_ns if self.end_ns is not None else t))
+        self._change(_seek=t)
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def speed(self) -> float:
+        return self._speed
+
+    def status(self) -> ReplayStatus:
+        with self._cv:
+            return ReplayStatus(self._paused, self._speed, self.position_ns, self.start_ns,
+                                self.end_ns, self.n_seeks)
+
+    def play(self, open_blocks: Callable[[int | None], Iterable[Block]], *,
+             on_seek: Callable[[int], None] | None = None,
+             clock: Callable[[], float] = time.monotonic) -> Iterator[Block]:
+        """Blocks of ``open_blocks(start_ns)`` paced by this control; a seek reopens at its
+        time and calls ``on_seek(t_ns)`` before the first block from there."""
+        it = iter(open_blocks(None))
+        gen = None
+        t_ref, wall_ref = 0, 0.0
+        while True:
+            b = next(it, None)
+            if b is None:
+                return
+            while True:
+                with self._cv:
+                    if self._seek is not None:
+                        target, self._seek = self._seek, None
+                        self.n_seeks += 1
+                        b = None
+                    elif self._paused:
+                        self._cv.wait(0.1)
+                        gen = None
+                        continue
+                    elif gen != self._generation:
+                        gen = self._generation
+                        t_ref, wall_ref = b.t0_ns, clock()
+                    if b is not None:
+                        ahead = wall_ref + (b.end_ns - t_ref) / 1e9 / self._speed - clock()
+                        if ahead <= 0:
+                            break
+                        self._cv.wait(min(ahead, 0.1))  # wakes early on a change
+                        continue
+                # a seek: reopen there (outside the lock: reading a file)
+                it = iter(open_blocks(target))
+                gen = None
+                if on_seek is not None:
+                    on_seek(target)
+                b = next(it, None)
+                if b is None:
+                    return
+            self.position_ns = b.end_ns
+            yield b
 
 
 class RecordingSource:
@@ -42,27 +164,50 @@ class RecordingSource:
         Selection, as in :meth:`~telemetry_tools.mcap_io.Recording.iter_blocks`.
     speed : float or None
         Pace the replay at real time times ``speed``; ``None`` = as fast as possible.
+    control : ReplayControl, optional
+        Pause, speed and seek from another thread (the dashboard); the replay is paced by
+        it (its speed replaces ``speed``). After a seek, :attr:`on_seek` is called with the
+        new data time before the first block from there (the monitor restarts its
+        detectors: their state does not carry across a jump).
     """
 
     def __init__(self, path, *, groups: Sequence[str] | None = None,
                  channels: Sequence[str] | None = None, start_ns: int | None = None,
-                 end_ns: int | None = None, speed: float | None = None):
+                 end_ns: int | None = None, speed: float | None = None,
+                 control: ReplayControl | None = None):
         from .mcap_io import open_recording  # adapter import kept out of the core path
 
         self._rec = open_recording(path)
         self._sel = dict(groups=groups, channels=channels, start_ns=start_ns, end_ns=end_ns)
         self._speed = speed
+        self.control = control
+        self.on_seek: Callable[[int], None] | None = None
         self.registry = self._rec.registry
         self.metadata: FlightMetadata | None = self._rec.metadata
         self.integrity = self._rec.integrity
         self.groups = self._rec.groups
+        if control is not None:
+            info = list(self.groups.values())
+            t0 = min((g.t_start_ns for g in info), default=0)
+            t1 = max((g.t_end_ns for g in info), default=0)
+            control.start_ns = t0 if start_ns is None else max(t0, start_ns)
+            control.end_ns = t1 if end_ns is None else min(t1, end_ns)
 
     @property
     def events(self) -> list[Event]:
         """Events recorded in the file."""
         return self._rec.events
 
+    def _blocks_from(self, t_ns: int | None):
+        sel = dict(self._sel)
+        if t_ns is not None:
+            sel["start_ns"] = t_ns if sel["start_ns"] is None else max(t_ns, sel["start_ns"])
+        return self._rec.iter_blocks(**sel)
+
     def __iter__(self) -> Iterator[Block]:
+        if self.control is not None:
+            return self.control.play(self._blocks_from,
+                                     on_seek=lambda t: self.on_seek and self.on_seek(t))
         blocks = self._rec.iter_blocks(**self._sel)
         return iter(paced(blocks, self._speed)) if self._speed else blocks
 

@@ -151,3 +151,56 @@ def test_scenario_a_shows_crossings_and_no_alarm():
     crossings = [e for e in state.event_list() if e.kind.value == "zero_crossing"]
     assert len(crossings) >= 2 and "zero_crossing" in table
     assert not alarm and state.alarm is None
+
+
+def test_replay_pause_speed_and_seek_from_the_browser():
+    """``replay:`` in the dashboard: Pause holds the position, a typed seek goes back, and
+    the speed menu sets the control (the monitor restarts its detectors at the seek)."""
+    from telemetry_tools.dashboard import build_app, serve_dashboard
+    from telemetry_tools.live_state import LiveState
+    from telemetry_tools.monitor import Monitor, open_source
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    flight = Path(__file__).resolve().parents[1] / "sample_flights" / "sim_b_lco.mcap"
+    src = open_source(f"replay:{flight}", speed=8.0)
+    ctl = src.control
+    state = LiveState()
+    http = _free_tcp_port()
+    serve_dashboard(build_app(state, registry_of=lambda: src.registry, replay=ctl), port=http)
+    mon = Monitor(src, sinks=[state])
+    stop = threading.Event()
+    th = threading.Thread(target=mon.run, kwargs={"stop": stop}, daemon=True)
+    th.start()
+    drv = _browser()
+    try:
+        from selenium.webdriver.common.keys import Keys
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        drv.get(f"http://127.0.0.1:{http}/")
+        wait = WebDriverWait(drv, 60)
+        wait.until(lambda d: "playing" in _text(d, "replay-status"))
+        wait.until(lambda d: (ctl.position_ns or 0) > 30e9)
+        drv.find_element("id", "replay-play").click()
+        wait.until(lambda d: "PAUSED" in _text(d, "replay-status"))
+        time.sleep(0.5)
+        p1 = ctl.position_ns
+        time.sleep(1.0)
+        assert ctl.paused and ctl.position_ns == p1
+        box = drv.find_element("id", "replay-seek-to")
+        box.send_keys("10", Keys.ENTER)
+        wait.until(lambda d: ctl.status().n_seeks == 1)
+        drv.find_element("id", "replay-play").click()  # play on from 10 s
+        wait.until(lambda d: (ctl.position_ns or 0) > 12e9 and ctl.position_ns < p1)
+        wait.until(lambda d: " 1 seek(s)" in _text(d, "replay-status"))
+        drv.find_element("id", "replay-speed").click()  # opens the menu
+        wait.until(lambda d: d.find_elements("xpath", "//*[normalize-space(text())='2x']"))
+        drv.find_elements("xpath", "//*[normalize-space(text())='2x']")[-1].click()
+        wait.until(lambda d: ctl.speed == 2.0)
+        drv.save_screenshot(str(ARTIFACTS / "dashboard_replay.png"))
+    finally:
+        drv.quit()
+        stop.set()
+        ctl.resume()
+        th.join(30)
+    assert mon.n_seeks == 1
+    assert any("replay seek to t = 10.0 s" in e.message for e in mon.events)

@@ -14,9 +14,11 @@ from dash import Input, Output, State, dash_table, dcc, html
 
 from ..detector_base import FLIGHT_KEYS
 from ..live_state import LiveState
+from ..sources import ReplayControl
 from . import figures as fg
 
 __all__ = ["build_app", "render", "render_fast", "render_slow", "stream_chart",
+           "replay_panel", "replay_text", "seek_replay",
            "serve_dashboard", "panel_channels", "ChartUpdate", "FastRender"]
 
 _BANNER = {"padding": "10px 14px", "fontSize": "22px", "fontWeight": "bold",
@@ -50,13 +52,64 @@ def panel_channels(channels: dict[str, str], registry=None) -> dict[str, list[st
     return out
 
 
+def replay_panel(replay) -> html.Div:
+    """Pause / play, speed and seek of a replay (hidden for a live source)."""
+    st = replay.status() if replay is not None else None
+    t0 = (st.start_ns or 0) / 1e9 if st else 0.0
+    t1 = (st.end_ns or 0) / 1e9 if st else 1.0
+    return html.Div([
+        html.Button("Pause", id="replay-play", n_clicks=0),
+        html.Label("speed", style={"marginLeft": "12px"}),
+        dcc.Dropdown(id="replay-speed", options=[{"label": f"{v:g}x", "value": v}
+                                                 for v in ReplayControl.SPEEDS],
+                     value=st.speed if st else 1.0, clearable=False, style={"width": "90px"}),
+        html.Label("seek to (s)", style={"marginLeft": "12px"}),
+        dcc.Input(id="replay-seek-to", type="number", debounce=True, style={"width": "90px"}),
+        html.Button("-10 s", id="replay-back", n_clicks=0),
+        html.Button("+10 s", id="replay-fwd", n_clicks=0),
+        html.Div(dcc.Slider(id="replay-slider", min=t0, max=max(t1, t0 + 1e-3), value=t0,
+                            updatemode="mouseup", marks=None,
+                            tooltip={"placement": "bottom", "always_visible": False}),
+                 style={"flex": 1, "minWidth": "200px"}),
+        html.Span(id="replay-status", style={"fontSize": "12px", "color": "#555"}),
+    ], id="replay", style={"display": "flex", "gap": "8px", "alignItems": "center",
+                           "margin": "4px 0"} if replay is not None else {"display": "none"})
+
+
+def seek_replay(replay, control_id: str, *, to_s=None, slider_s=None) -> int | None:
+    """What the seek controls do: ``replay-seek-to`` / ``replay-slider`` go to a time in s,
+    ``replay-back`` / ``replay-fwd`` jump 10 s from the current position. Returns the
+    target (ns), or None when there is nothing to do."""
+    pos = replay.status().position_ns or replay.start_ns or 0
+    target = {"replay-seek-to": None if to_s is None else int(float(to_s) * 1e9),
+              "replay-slider": None if slider_s is None else int(float(slider_s) * 1e9),
+              "replay-back": pos - 10_000_000_000,
+              "replay-fwd": pos + 10_000_000_000}.get(control_id)
+    if target is not None:
+        replay.seek(target)
+    return target
+
+
+def replay_text(st) -> str:
+    """One line of where a replay is (a :class:`~telemetry_tools.sources.ReplayStatus`)."""
+    if st is None:
+        return ""
+    pos = "-" if st.position_ns is None else f"{st.position_ns / 1e9:.1f}"
+    return (f"replay {'PAUSED' if st.paused else 'playing'} at {st.speed:g}x | t = {pos} s "
+            f"of {(st.start_ns or 0) / 1e9:.1f}-{(st.end_ns or 0) / 1e9:.1f} s"
+            + (f" | {st.n_seeks} seek(s)" if st.n_seeks else ""))
+
+
 def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO monitor",
-              update_ms: int = 200, slow_ms: int = 1000) -> dash.Dash:
+              update_ms: int = 200, slow_ms: int = 1000, replay=None) -> dash.Dash:
     """The dashboard over ``state``; ``registry_of()`` gives the channel registry once the
-    stream is known (UDP channels are learnt from the sender)."""
+    stream is known (UDP channels are learnt from the sender). ``replay``: the
+    :class:`~telemetry_tools.sources.ReplayControl` of a replayed source (adds pause, speed
+    and seek)."""
     app = dash.Dash(__name__, title=title, update_title=None)
     graph = {"config": {"displaylogo": False}}
     app.layout = html.Div([
+        replay_panel(replay),
         html.Div([
             html.Div(id="alarm", style={"display": "none"}),
             html.Button("Acknowledge", id="ack", n_clicks=0, style={"marginLeft": "8px"}),
@@ -125,6 +178,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                      Output("guidance", "children"), Output("guidance", "style"),
                      Output("alarm", "children"), Output("alarm", "style"),
                      Output("link", "children"), Output("updates", "children"),
+                     Output("replay-status", "children"),
                      Output("seen", "data"), Output("busy", "data", allow_duplicate=True)],
                   Input("go", "data"), State("window", "value"), State("seen", "data"),
                   prevent_initial_call=True)
@@ -134,9 +188,10 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         # only the bins it does not have
         version = state.version
         seen = seen or {}
-        n_out = len(FAST_CHARTS) + 8
+        n_out = len(FAST_CHARTS) + 9
+        r_text = replay_text(replay.status()) if replay is not None else ""
         if seen.get("v") == version and seen.get("w") == window_s:
-            return [dash.no_update] * n_out + [False]
+            return [dash.no_update] * (n_out - 2) + [r_text, dash.no_update, False]
         have = seen.get("charts") if seen.get("w") == window_s else None
         f = render_fast(state, window_s, registry_of(), have)
         n_upd = seen.get("n", 0) + 1
@@ -149,7 +204,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                              if c.figure is None and c.extend is None]}
         return ([nu if c.figure is None else c.figure for c in f.charts]
                 + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
-                   f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)",
+                   f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)", r_text,
                    {"v": version, "w": window_s, "n": n_upd, "full": n_full,
                     "charts": {cid: c.have for cid, c in zip(FAST_CHARTS, f.charts)}},
                    False])
@@ -177,6 +232,27 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
             }""",
             [Output(go, "data"), Output(busy, "data")],
             Input(tick, "n_intervals"), State(busy, "data"))
+
+    if replay is not None:
+        @app.callback(Output("replay-play", "children"), Input("replay-play", "n_clicks"),
+                      prevent_initial_call=True)
+        def _play(_n):
+            (replay.resume if replay.paused else replay.pause)()
+            return "Play" if replay.paused else "Pause"
+
+        @app.callback(Output("replay-speed", "value"), Input("replay-speed", "value"),
+                      prevent_initial_call=True)
+        def _speed(v):
+            replay.set_speed(v)
+            return v
+
+        @app.callback(Output("replay-seek-to", "value"),
+                      [Input("replay-seek-to", "value"), Input("replay-slider", "value"),
+                       Input("replay-back", "n_clicks"), Input("replay-fwd", "n_clicks")],
+                      prevent_initial_call=True)
+        def _seek(to_s, slider_s, _b, _f):
+            seek_replay(replay, dash.ctx.triggered_id, to_s=to_s, slider_s=slider_s)
+            return dash.no_update
 
     @app.callback(Output("ack", "n_clicks"), Input("ack", "n_clicks"), prevent_initial_call=True)
     def _ack(n):
@@ -289,7 +365,7 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
     left = t_end - window_ns
     gaps = [g for g in state.gaps() if g[1] >= left]
     marks = [m for m in state.marks if m.t_ns >= left]
-    sig = repr((window_s, names, kw, gaps, [(m.t_ns, m.label) for m in marks]))
+    sig = repr((state.epoch, window_s, names, kw, gaps, [(m.t_ns, m.label) for m in marks]))
     first = left // bin_ns
     bins = dict((have or {}).get("bins") or {})
     stream = (have is not None and have.get("sig") == sig and set(bins) == set(names)
