@@ -35,6 +35,11 @@ class MonitorStatus:
     n_samples: int = 0
     sink_drops: dict = field(default_factory=dict)
     arrival_wall_s: float = 0.0                    # time.monotonic() when the block came
+    #: Link delay of the latest block beyond the smallest seen (arrival wall time minus
+    #: data time, per group, over the last ``Monitor.delay_window`` blocks): the sender and
+    #: ground clocks are not synchronised, so the delay is known above its floor only.
+    delay_s: float = 0.0
+    delay_p95_s: float = 0.0
 
 
 @dataclass(frozen=True)

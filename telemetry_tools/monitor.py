@@ -14,8 +14,11 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Iterable, Protocol
+
+import numpy as np
 
 from .blocks import Block
 from .events import Event, EventKind, Severity
@@ -200,6 +203,8 @@ class Monitor:
         self.max_hold_s = max_hold_s
         self.on_event = on_event
         self.status_every_s = 0.05  # wall time between status snapshots to the sinks
+        self.delay_window = 2000    # blocks per group behind the link-delay figures
+        self._delays: dict[str, deque] = {}
         self.pipeline: Pipeline | None = None
         self.events: list[Event] = []
         self.n_blocks = 0
@@ -227,6 +232,7 @@ class Monitor:
         if self.pipeline is not None:
             self._publish(self.pipeline.finish())  # the played segment ends at the jump
             self.pipeline = None
+        self._delays.clear()  # data time jumped: the delay floor starts again
         self.n_seeks += 1
         self._publish([Event(EventKind.NOTE, int(t_ns), "monitor", Severity.INFO, (),
                              f"replay seek to t = {t_ns / 1e9:.1f} s: detectors restarted "
@@ -266,8 +272,14 @@ class Monitor:
                     if z.guidance is not None}
         modal = p.modal.estimates if p is not None and p.modal is not None else {}
         t = p.context.now_ns if p is not None else None
+        delay = p95 = 0.0
+        for d in self._delays.values():
+            excess = np.asarray(d) - min(d)
+            delay = max(delay, float(excess[-1]))
+            p95 = max(p95, float(np.percentile(excess, 95)))
         return MonitorStatus(t or 0, guidance, modal, getattr(self.source, "stats", None),
-                             self.n_blocks, self.n_samples, self.sink_drops, arrival_wall_s)
+                             self.n_blocks, self.n_samples, self.sink_drops, arrival_wall_s,
+                             delay, p95)
 
     def run(self, stop: threading.Event | None = None) -> MonitorReport:
         """Ingest until the source ends (or ``stop`` is set); close every sink."""
@@ -276,6 +288,8 @@ class Monitor:
         try:
             for block in self.source:
                 arrival = time.monotonic()
+                self._delays.setdefault(block.group, deque(maxlen=self.delay_window)).append(
+                    arrival - block.end_ns / 1e9)
                 if self.recorder is not None:
                     self.recorder.record(block)
                 self.n_blocks += 1

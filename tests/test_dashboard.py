@@ -17,7 +17,7 @@ from telemetry_tools.dashboard.app import (FAST_CHARTS, SLOW_CHARTS, build_app, 
                                            panel_channels, render_fast, render_slow,
                                            stream_chart)
 from telemetry_tools.events import Event, EventKind, Quantity, Severity  # noqa: E402
-from telemetry_tools.live_state import LiveState  # noqa: E402
+from telemetry_tools.live_state import LiveState, MonitorStatus  # noqa: E402
 from telemetry_tools.monitor import Monitor  # noqa: E402
 from telemetry_tools.sources import SimulatorSource  # noqa: E402
 from telemetry_tools.zero_crossing import Guidance  # noqa: E402
@@ -237,6 +237,49 @@ def test_render_shows_zero_load_the_alarm_and_every_panel(flown_state):
     assert {"lco_onset", "zero_band_enter", "zero_offset"} <= {r["kind"] for r in rows}
     spec = slow[3]
     assert spec["data"] and spec["data"][0]["type"] == "heatmap"
+
+
+def test_modal_trends_against_time_nz_and_the_static_hinge_moment():
+    """The hinge-moment axis is the mean gauge reading over the second before each
+    estimate less the ground zero: the oscillation averages out (a 10 Hz sine of 300 N·m
+    on a ramp, checked against the ramp's own mean)."""
+    st = LiveState(window_s=60.0)
+    t = np.arange(40_000) * 500_000  # 20 s at 2 kHz
+    static = 1000.0 - 50.0 * t / 1e9
+    hm = static + 300.0 * np.sin(2 * np.pi * 10.0 * t / 1e9)
+    st.blocks([Block("fast", k, int(t[k * 100]), 2000.0, ("hinge_moment_nm",),
+                     hm[k * 100:(k + 1) * 100, None]) for k in range(400)])
+    st.blocks([Block("flight", 0, 0, 50.0, ("nz_g",), (1.0 + 0.1 * np.arange(1000) / 50)[:, None])])
+    at_s = (5.0, 10.0, 15.0)
+    st.events([Event(EventKind.MODAL_ESTIMATE, int(a * 1e9), "modal", Severity.INFO,
+                     ("accel_surface_tip_g",), f"surface_bending: estimate at {a} s",
+                     values=(Quantity("frequency", 10.0 + k, "Hz", 0.1),
+                             Quantity("damping_ratio", 0.02, "1", 0.005)))
+               for k, a in enumerate(at_s)])
+    st.status(MonitorStatus(int(20e9), guidance={"hinge_moment_nm": Guidance(
+        int(20e9), 0.0, 0.0, math.inf, 0.0, False, False, 400.0, 200.0, True)}))
+    slow = render_slow(st, 30, None)
+    by_id = dict(zip(SLOW_CHARTS, slow))
+    for cid in ("modal-time", "modal-nz", "modal-hm"):
+        f = [d for d in by_id[cid]["data"] if d["xaxis"] == "x"]
+        assert len(f) == 1 and sorted(f[0]["y"]) == [10.0, 11.0, 12.0]
+    d = by_id["modal-hm"]["data"][0]  # plotted in order of hinge moment (falling here)
+    assert d["y"] == [12.0, 11.0, 10.0]
+    # mean of the ramp over [a - 1, a) is 1000 - 50 (a - 0.5); less the 200 N·m zero
+    assert d["x"] == pytest.approx([1000 - 50 * (a - 0.5) - 200 for a in at_s[::-1]], abs=0.5)
+    assert by_id["modal-nz"]["data"][0]["x"] == pytest.approx([1 + 0.1 * a for a in at_s],
+                                                               abs=1e-9)
+    assert by_id["modal-hm"]["layout"]["xaxis"]["title"]["text"] == "hinge moment (N·m)"
+
+
+def test_link_view_shows_delay_and_a_stale_link():
+    from telemetry_tools.udp import LinkStats
+
+    st = MonitorStatus(0, link=LinkStats(), n_blocks=10, arrival_wall_s=100.0,
+                       delay_s=0.012, delay_p95_s=0.040)
+    text = fg.link_view(st, now_s=100.2)
+    assert "delay +12 ms over its floor (95th +40 ms)" in text and "NO DATA" not in text
+    assert fg.link_view(st, now_s=103.0).startswith("NO DATA for 3.0 s")
 
 
 def test_panels_by_quantity_and_the_app_builds(flown_state):

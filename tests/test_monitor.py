@@ -135,6 +135,32 @@ def test_slow_and_failing_sinks_never_stall_or_stop_ingest(tmp_path):
     assert wall < 60
 
 
+def test_link_delay_is_measured_above_its_floor():
+    """Blocks paced at real time, one held back 0.3 s: the status after it shows that
+    delay over the floor, and the next on-time block shows the floor again."""
+    from telemetry_tools.channels import ChannelRegistry, ChannelSpec
+
+    reg = ChannelRegistry([ChannelSpec("a_g", "g", "acceleration", 2000.0)])
+    seen = {}
+
+    class Src:
+        registry = reg
+
+        def __iter__(self):
+            w0 = time.monotonic()
+            for k in range(40):
+                due = w0 + 0.05 * (k + 1) + (0.3 if k == 20 else 0.0)
+                time.sleep(max(0.0, due - time.monotonic()))
+                if k in (21, 39):  # the status of the block before is published now
+                    seen[k] = mon.status()
+                yield Block("fast", k, k * 50_000_000, 2000.0, ("a_g",), np.zeros((100, 1)))
+
+    mon = Monitor(Src())
+    mon.run()
+    assert seen[21].delay_s >= 0.25 and seen[21].delay_p95_s >= 0.0
+    assert seen[39].delay_s < 0.2 and seen[39].delay_p95_s >= seen[39].delay_s
+
+
 def _start_monitor(tmp_path, *args):
     import subprocess
     import sys

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,8 +136,9 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                   dcc.Graph(id="altitude", **graph, style={"flex": 1})],
                  style={"display": "flex"}),
         dcc.Graph(id="spectrogram", **graph),
-        html.Div([dcc.Graph(id="modal-time", **graph, style={"flex": 1}),
-                  dcc.Graph(id="modal-nz", **graph, style={"flex": 1})],
+        dcc.Graph(id="modal-time", **graph),
+        html.Div([dcc.Graph(id="modal-nz", **graph, style={"flex": 1}),
+                  dcc.Graph(id="modal-hm", **graph, style={"flex": 1})],
                  style={"display": "flex"}),
         html.H4("Events"),
         dash_table.DataTable(id="events", columns=[{"name": c, "id": c} for c in
@@ -188,12 +190,14 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         # only the bins it does not have
         version = state.version
         seen = seen or {}
-        n_out = len(FAST_CHARTS) + 9
         r_text = replay_text(replay.status()) if replay is not None else ""
         if seen.get("v") == version and seen.get("w") == window_s:
-            return [dash.no_update] * (n_out - 2) + [r_text, dash.no_update, False]
+            # nothing new; the link line still ages (a stale link must show)
+            link = fg.link_view(state.latest_status, time.monotonic())
+            return ([dash.no_update] * (len(FAST_CHARTS) + 5)
+                    + [link, dash.no_update, r_text, dash.no_update, False])
         have = seen.get("charts") if seen.get("w") == window_s else None
-        f = render_fast(state, window_s, registry_of(), have)
+        f = render_fast(state, window_s, registry_of(), have, time.monotonic())
         n_upd = seen.get("n", 0) + 1
         n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
         nu = dash.no_update
@@ -299,7 +303,7 @@ _STREAM_JS = """function(s) {
 #: Redrawn at every tick (4 Hz): what the engineer watches during a test point.
 FAST_CHARTS = ("hm", "surface", "airframe", "nz")
 #: Redrawn once a second: flight condition, spectrogram, modal trends (and the event log).
-SLOW_CHARTS = ("mach", "cas", "altitude", "spectrogram", "modal-time", "modal-nz")
+SLOW_CHARTS = ("mach", "cas", "altitude", "spectrogram", "modal-time", "modal-nz", "modal-hm")
 
 
 def _chart(state, window_s, title, names, unit, **kw):
@@ -392,10 +396,11 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
 
 
 def render_fast(state: LiveState, window_s: float, registry,
-                have: dict | None = None) -> FastRender:
+                have: dict | None = None, now_s: float | None = None) -> FastRender:
     """Strip charts of FAST_CHARTS (full, or streamed from what the browser ``have``s: chart
-    id -> :attr:`ChartUpdate.have`), guidance, alarm and link health: a pure function of
-    the state, testable without a browser."""
+    id -> :attr:`ChartUpdate.have`), guidance, alarm and link health (``now_s``: the
+    monitor's ``time.monotonic()``, for the age of the latest data): a pure function of its
+    arguments, testable without a browser."""
     have = have or {}
     chans = panel_channels(state.channels(), registry)
     hm = chans["hinge_moment"]
@@ -422,7 +427,7 @@ def render_fast(state: LiveState, window_s: float, registry,
                "borderRadius": "4px", "margin": "6px 0"}
     a_style = dict(_BANNER) if av.visible else {"display": "none"}
     return FastRender(charts, x_range, gv.text, g_style, av.text, a_style,
-                      fg.link_view(status))
+                      fg.link_view(status, now_s))
 
 
 def render_slow(state: LiveState, window_s: float, registry) -> list:
@@ -440,11 +445,18 @@ def render_slow(state: LiveState, window_s: float, registry) -> list:
         figs.append(fg.spectrogram_figure(t, y, rate, title=f"Spectrogram of {surf[0]}"))
     else:
         figs.append(fg.spectrogram_figure([0], [0.0], 1.0, title="Spectrogram"))
-    est = _modal_rows(state)
-    figs.append(fg.modal_trend_figure([(r[0], *r[2:]) for r in est], x="time",
+    hm = (chans["hinge_moment"] or [None])[0]
+    est = _modal_rows(state, hm)
+    status = state.latest_status
+    g = status.guidance.get(hm) if status is not None and hm else None
+    if g is not None and g.offset_known:  # from the gauge's zero measured on the ground
+        est = [r[:2] + (r[2] - g.offset_nm,) + r[3:] for r in est]
+    figs.append(fg.modal_trend_figure([(r[0], *r[3:]) for r in est], x="time",
                                       title="Modal frequency and damping against time"))
-    figs.append(fg.modal_trend_figure([(r[1], *r[2:]) for r in est if r[1] == r[1]], x="nz",
+    figs.append(fg.modal_trend_figure([(r[1], *r[3:]) for r in est if r[1] == r[1]], x="nz",
                                       title="... against Nz"))
+    figs.append(fg.modal_trend_figure([(r[2], *r[3:]) for r in est if r[2] == r[2]],
+                                      x="hinge_moment", title="... against hinge moment"))
     return figs + [fg.event_rows(state.event_list())]
 
 
@@ -455,21 +467,44 @@ def render(state: LiveState, window_s: float, registry) -> list:
                         f.link] + render_slow(state, window_s, registry)
 
 
-def _modal_rows(state: LiveState) -> list[tuple]:
-    """(t_s, Nz at t, mode, f, sigma_f, zeta, sigma_zeta) of each modal estimate event."""
-    rows = []
-    t_nz, nz = state.series("nz_g")
+def _mean_before(t_ns: np.ndarray, y: np.ndarray, at_ns, span_ns: int) -> np.ndarray:
+    """Mean of the finite samples of ``y`` in ``[at - span, at)`` for each ``at`` (NaN where
+    none): the static hinge moment under a modal estimate, without its oscillation."""
+    ok = np.isfinite(y)
+    cs = np.concatenate([[0.0], np.cumsum(np.where(ok, y, 0.0))])
+    cn = np.concatenate([[0], np.cumsum(ok)])
+    at = np.asarray(at_ns, dtype=np.int64)
+    i0 = np.searchsorted(t_ns, at - span_ns)
+    i1 = np.searchsorted(t_ns, at)
+    n = cn[i1] - cn[i0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (cs[i1] - cs[i0]) / np.maximum(n, 1), np.nan)
+
+
+def _modal_rows(state: LiveState, hm_channel: str | None = None) -> list[tuple]:
+    """(t_s, Nz at t, mean hinge moment over the second before t, mode, f, sigma_f, zeta,
+    sigma_zeta) of each modal estimate event held."""
+    est = []
     for e in state.event_list():
         if e.kind.value != "modal_estimate":
             continue
         f = next((v for v in e.values if v.name == "frequency"), None)
         z = next((v for v in e.values if v.name == "damping_ratio"), None)
-        if f is None or z is None:
-            continue
-        nz_at = float(np.interp(e.t_ns, t_nz, nz)) if len(t_nz) else float("nan")
-        rows.append((e.t_ns / 1e9, nz_at, e.message.split(":")[0], f.value, f.sigma or 0.0,
-                     z.value, z.sigma or 0.0))
-    return rows
+        if f is not None and z is not None:
+            est.append((e, f, z))
+    if not est:
+        return []
+    at = [e.t_ns for e, _, _ in est]
+    t_nz, nz = state.series("nz_g")
+    nz_at = np.interp(at, t_nz, nz) if len(t_nz) else np.full(len(at), np.nan)
+    if hm_channel is not None:
+        t_hm, hm = state.series(hm_channel)
+        hm_at = _mean_before(t_hm, hm, at, 1_000_000_000)
+    else:
+        hm_at = np.full(len(at), np.nan)
+    return [(e.t_ns / 1e9, float(n), float(h), e.message.split(":")[0], f.value,
+             f.sigma or 0.0, z.value, z.sigma or 0.0)
+            for (e, f, z), n, h in zip(est, nz_at, hm_at)]
 
 
 def serve_dashboard(app: dash.Dash, host: str = "127.0.0.1", port: int = 8050):

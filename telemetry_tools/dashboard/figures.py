@@ -296,15 +296,21 @@ def event_rows(events, kinds=None) -> list[dict]:
     return rows
 
 
-def link_view(status) -> str:
-    """One line of link health from a :class:`MonitorStatus` (or None)."""
+def link_view(status, now_s: float | None = None) -> str:
+    """One line of link health from a :class:`MonitorStatus` (or None): packets, the link
+    delay above its floor, and the age of the latest data when ``now_s`` (the monitor's
+    ``time.monotonic()``) is given and it is over half a second (a stale link)."""
     if status is None:
         return "waiting for data"
     parts = [f"{status.n_blocks} blocks"]
+    if now_s is not None and status.arrival_wall_s and now_s - status.arrival_wall_s > 0.5:
+        parts.insert(0, f"NO DATA for {now_s - status.arrival_wall_s:.1f} s")
     link = status.link
     if link is not None:
         parts.append(f"packets {link.delivered} delivered, {link.lost} lost, {link.late} late, "
                      f"{link.rejected} rejected")
+    parts.append(f"delay +{1e3 * status.delay_s:.0f} ms over its floor "
+                 f"(95th +{1e3 * status.delay_p95_s:.0f} ms)")
     for name, (b, e) in status.sink_drops.items():
         if b or e:
             parts.append(f"{name} dropped {b} blocks / {e} events")
