@@ -196,6 +196,8 @@ def _cmd_monitor(args) -> int:
     rec = LinkRecorder(out, registry=None if rx is not None else src.registry,
                        metadata=getattr(src, "metadata", None), receiver=rx)
     sinks = [RerunSink(args.rerun, lambda: src.registry)] if args.rerun else []
+    if sinks and sinks[0].url:
+        print(f"rerun view: rerun {sinks[0].url}", flush=True)
     cfg = load_pipeline_config(args.config) if args.config else None
     if not args.headless:
         try:
@@ -319,7 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "time for udp:, flight time for sim:)")
     s.add_argument("--idle-timeout", type=float, metavar="S",
                    help="udp: stop S seconds after the last datagram")
-    s.add_argument("--rerun", metavar="MODE", help="save:FILE.rrd, spawn or serve")
+    s.add_argument("--rerun", metavar="MODE", help="save:FILE.rrd, spawn or serve[:PORT] "
+                   "(Rerun's gRPC proxy on 127.0.0.1, default port 9876)")
     s.add_argument("--dashboard", default="127.0.0.1:8050", metavar="[HOST:]PORT",
                    help="where the dashboard is served (default 127.0.0.1:8050)")
     s.add_argument("--headless", action="store_true", help="no dashboard")

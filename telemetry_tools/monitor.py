@@ -383,11 +383,17 @@ def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0
 
 
 class RerunSink:
-    """The Rerun view as a monitor sink (``--rerun save:FILE.rrd | spawn | serve``)."""
+    """The Rerun view as a monitor sink (``--rerun save:FILE.rrd | spawn | serve[:PORT]``).
+
+    ``serve`` starts Rerun's own gRPC proxy (``rerun --serve-grpc``) bound to 127.0.0.1
+    (the SDK's ``serve_grpc`` listens on every interface and has no bind option) and
+    streams to it; a viewer connects with ``rerun rerun+http://127.0.0.1:PORT/proxy``.
+    """
 
     name = "rerun"
 
-    def __init__(self, mode: str, registry_of, application_id: str = "lco-monitor"):
+    def __init__(self, mode: str, registry_of, application_id: str = "lco-monitor",
+                 host: str = "127.0.0.1"):
         import os
 
         os.environ.setdefault("RERUN_ANALYTICS", "0")
@@ -401,14 +407,55 @@ class RerunSink:
         self._logger = None
         self._make = lambda reg: RerunLogger(self.rec, reg, batch_s=0.5)
         self._blueprint = flight_blueprint
+        self.path = self.url = None
+        self._server = None
         if mode.startswith("save:"):
             self.path = mode[5:]
-        elif mode in ("spawn", "serve"):
-            self.path = None
+        elif mode == "spawn":
+            pass
+        elif mode == "serve" or mode.startswith("serve:"):
+            port = mode[6:] or "9876"
+            if not port.isdigit() or not 0 < int(port) < 65536:
+                from .errors import ConfigError
+
+                raise ConfigError(f"--rerun {mode!r}: the port must be a number 1-65535")
+            self._server = self._start_server(host, int(port))
+            self.url = f"rerun+http://{host}:{port}/proxy"
         else:
             from .errors import ConfigError
 
-            raise ConfigError(f"--rerun {mode!r}: write save:FILE.rrd, spawn or serve")
+            raise ConfigError(f"--rerun {mode!r}: write save:FILE.rrd, spawn or serve[:PORT]")
+
+    @staticmethod
+    def _start_server(host: str, port: int):
+        import shutil
+        import socket
+        import subprocess
+        import sys
+        from pathlib import Path
+
+        from .errors import TransportError
+
+        exe = Path(sys.executable).parent / "rerun"
+        exe = str(exe) if exe.exists() else shutil.which("rerun")
+        if exe is None:
+            raise TransportError("--rerun serve: the `rerun` command of rerun-sdk is not on "
+                                 "PATH; pip install 'lco-toolkit[rerun]'")
+        proc = subprocess.Popen([exe, "--serve-grpc", "--bind", host, "--port", str(port)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                err = proc.stderr.read().decode(errors="replace").strip().splitlines()
+                raise TransportError(f"--rerun serve: rerun could not serve on {host}:{port} "
+                                     f"({err[-1] if err else 'exit ' + str(proc.returncode)}); "
+                                     f"is the port in use? give another with serve:PORT")
+            with socket.socket() as s:
+                if s.connect_ex((host, port)) == 0:
+                    return proc
+            time.sleep(0.1)
+        proc.kill()
+        raise TransportError(f"--rerun serve: rerun did not listen on {host}:{port} in 20 s")
 
     def _ensure(self) -> None:
         if self._logger is not None:
@@ -420,7 +467,7 @@ class RerunSink:
         elif self._mode == "spawn":
             self.rec.spawn(default_blueprint=bp)
         else:
-            self.rec.serve_grpc(default_blueprint=bp)
+            self.rec.connect_grpc(self.url, default_blueprint=bp)
         self._logger = self._make(reg)
 
     def blocks(self, blocks: list[Block]) -> None:
@@ -437,3 +484,8 @@ class RerunSink:
             self._logger.flush()
             self.rec.flush()
         self.rec.disconnect()
+        # a served view stays up for the viewers until the monitor process ends
+        if self._server is not None:
+            import atexit
+
+            atexit.register(self._server.terminate)

@@ -126,3 +126,61 @@ def test_rerun_cli_verifies_the_file_and_lco_rerun_writes_it(tmp_path):
     chk = subprocess.run([str(rerun_cli), "rrd", "verify", str(out)], capture_output=True,
                          text=True, timeout=300)
     assert chk.returncode == 0 and "verified without error" in (chk.stdout + chk.stderr)
+
+
+def test_the_monitors_rerun_sink_saves_every_channel_and_event(tmp_path):
+    """``lco monitor --rerun save:FILE``: the monitor's own Rerun sink, read back."""
+    from telemetry_tools.monitor import Monitor, RerunSink
+
+    src = RecordingSource(SAMPLE, end_ns=55_000_000_000)  # ground run and TP1 (LCO at 48 s)
+    out = tmp_path / "live.rrd"
+    sink = RerunSink(f"save:{out}", lambda: src.registry)
+    report = Monitor(src, sinks=[sink]).run()
+    assert not report.sink_errors and report.sink_drops["rerun"] == (0, 0)
+    series, events = read_rrd(out)
+    with open_recording(SAMPLE) as rec:
+        blocks = list(rec.iter_blocks(end_ns=55_000_000_000))
+    for spec in src.registry:
+        x = np.concatenate([np.asarray(b.data[:, b.channels.index(spec.name)], float)
+                            for b in blocks if spec.name in b.channels])
+        got_t, got_x = series["/" + entity_of(spec)]
+        assert np.array_equal(got_x, x, equal_nan=True), spec.name
+    assert sorted((t, txt) for t, txt, _ in events) == sorted(
+        (e.t_ns, f"[{e.kind.value}] {e.message}") for e in report.events)
+    assert any(e.kind == EventKind.LCO_ONSET for e in report.events)
+
+
+def _listening(port):
+    """Local addresses listening on TCP ``port`` (Linux /proc/net/tcp)."""
+    out = []
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        addr, p = local.split(":")
+        if state == "0A" and int(p, 16) == port:
+            out.append(".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")
+def test_rerun_serve_listens_on_localhost_only():
+    import socket
+
+    from telemetry_tools.monitor import RerunSink
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    reg = ChannelRegistry([ChannelSpec("a_g", "g", "acceleration", 100.0)])
+    sink = RerunSink(f"serve:{port}", lambda: reg)
+    try:
+        assert sink.url == f"rerun+http://127.0.0.1:{port}/proxy"
+        assert _listening(port) == ["127.0.0.1"]
+        from telemetry_tools import Block
+
+        sink.blocks([Block("g", 0, 0, 100.0, ("a_g",), np.zeros((10, 1)))])
+        sink.close()
+    finally:
+        sink._server.terminate()
+        sink._server.wait(10)
+    with pytest.raises(Exception, match="serve:PORT|port must be"):
+        RerunSink("serve:http", lambda: reg)
