@@ -175,7 +175,7 @@ def _cmd_stream(args) -> int:
     print(f"streaming {args.scenario} to udp://{host}:{port} at "
           f"{'full speed' if not args.speed else f'{args.speed:g}x real time'}", flush=True)
     st = stream_scenario(args.scenario, host, port, speed=args.speed or None,
-                         duration_s=args.duration)
+                         duration_s=args.duration, max_gap_wait_s=args.max_gap_wait)
     print(f"sent {st.blocks} blocks in {st.packets} datagrams ({st.bytes_sent / 1e6:.2f} MB), "
           f"max lag behind schedule {st.max_lag_s * 1e3:.1f} ms")
     return 0
@@ -337,6 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speed", type=float, default=1.0,
                    help="multiple of real time (0 = as fast as possible)")
     s.add_argument("--duration", type=float, metavar="S", help="flight time to fly")
+    s.add_argument("--max-gap-wait", type=float, metavar="S",
+                   help="wait at most S s (wall) through a gap in the data, such as the "
+                   "recorder being off between ground run and flight (default: all of it)")
     s.set_defaults(func=_cmd_stream)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")

@@ -22,7 +22,7 @@ from .sources import RecordingSource
 from .transfer import receive_to_recording
 from .udp import UdpSender
 
-__all__ = ["run_demo", "run_gvt_demo", "sample_flight_path"]
+__all__ = ["run_demo", "run_gvt_demo", "sample_flight_path", "DEMO_GAP_WAIT_S"]
 
 _SAMPLE = "f16_gvt_multisine.mcap"
 
@@ -89,6 +89,10 @@ def run_gvt_demo(duration_s: float | None = None, speed: float = 20.0,
     return 0 if ok else 1
 
 
+#: Wall seconds the demo waits through a gap in the flight's data (the recorder is off
+#: between the ground run and take-off: 20 s of data time in scenario (b)).
+DEMO_GAP_WAIT_S = 2.0
+
 #: What the demo prints as it happens (the rest is in the dashboard and the recording).
 _SHOWN = {"zero_offset", "zero_band_enter", "zero_crossing", "zero_band_exit", "lco_onset",
           "lco_end", "link", "data_gap"}
@@ -130,7 +134,9 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
 
     def send():
         try:
-            stream_scenario(scenario, host, port, speed=speed, stop=stop)
+            # the flight's 20 s between ground run and take-off is 2 s of wall time here
+            stream_scenario(scenario, host, port, speed=speed, stop=stop,
+                            max_gap_wait_s=DEMO_GAP_WAIT_S)
         finally:
             time.sleep(0.5)  # the last datagrams on loopback
             done.set()

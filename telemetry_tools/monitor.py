@@ -362,10 +362,12 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
 
 
 def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0,
-                    duration_s: float | None = None, stop: threading.Event | None = None):
+                    duration_s: float | None = None, stop: threading.Event | None = None,
+                    max_gap_wait_s: float | None = None):
     """Fly ``scenario`` (a name or a Scenario) and send it as UDP telemetry, paced at
     ``speed`` times real time (None: as fast as possible). Every group's layout is
-    announced before data. Returns the sender's statistics."""
+    announced before data; ``max_gap_wait_s`` caps the wall wait through a gap in the data
+    (see :class:`~telemetry_tools.udp.UdpSender`). Returns the sender's statistics."""
     from simulator import load_scenario
 
     from .sources import SimulatorSource
@@ -373,7 +375,8 @@ def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     src = SimulatorSource(sc, duration_s=duration_s)
-    with UdpSender(host, port, registry=src.registry, speed=speed) as tx:
+    with UdpSender(host, port, registry=src.registry, speed=speed,
+                   max_gap_wait_s=max_gap_wait_s) as tx:
         tx.announce(src.groups)
         for b in src:
             if stop is not None and stop.is_set():

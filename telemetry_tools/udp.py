@@ -517,6 +517,9 @@ class UdpSender:
         Layouts are re-sent this often (wall time) so a late-joining receiver learns them.
     max_samples_per_packet : int, optional
         Cap on samples per datagram (default: as many as fit).
+    max_gap_wait_s : float, optional
+        Longest wall wait through a gap in the data (a paced sender otherwise idles
+        through it at ``speed``); data times are sent unchanged. None: the whole gap.
     clock, sleep : callables
         Injectable wall clock and sleep.
 
@@ -529,10 +532,15 @@ class UdpSender:
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *,
                  registry: ChannelRegistry | None = None, speed: float | None = 1.0,
                  layout_interval_s: float = 1.0, max_samples_per_packet: int | None = None,
+                 max_gap_wait_s: float | None = None,
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep):
         if speed is not None and not speed > 0:
             raise ValidationError(f"speed={speed!r} must be > 0 (or None for unpaced)")
+        if max_gap_wait_s is not None and not max_gap_wait_s >= 0:
+            raise ValidationError(f"max_gap_wait_s={max_gap_wait_s!r} must be >= 0 (or None)")
+        self._max_gap_wait_s = max_gap_wait_s
+        self._last_end_ns: int | None = None
         self.registry = registry if registry is not None else default_registry()
         self._dest = (host, int(port))
         self._speed = speed
@@ -596,6 +604,14 @@ class UdpSender:
         now = self._clock()
         if self._t_ref is None:
             self._t_ref, self._wall_ref = block.t0_ns, now
+        if (self._max_gap_wait_s is not None and self._speed is not None
+                and self._last_end_ns is not None):
+            # a gap in the data (a recorder off between ground run and flight): wait at
+            # most max_gap_wait_s through it; the data times themselves are unchanged
+            wait_s = (block.t0_ns - self._last_end_ns) / 1e9 / self._speed
+            if wait_s > self._max_gap_wait_s:
+                self._wall_ref -= wait_s - self._max_gap_wait_s
+        self._last_end_ns = max(self._last_end_ns or block.end_ns, block.end_ns)
         if now - self._last_layout_wall >= self._layout_interval_s:
             self._send_layouts()
         n = 0

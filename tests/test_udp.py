@@ -368,3 +368,42 @@ def test_receive_to_recording_survives_late_packets_and_a_restart(tmp_path):
                                                            pieces[41].times_ns()]))
         kinds = [e.kind.value for e in rec.events]
         assert kinds.count("data_gap") == 1 and kinds.count("link") == 1
+
+
+def test_paced_sender_waits_at_most_max_gap_wait_through_a_data_gap():
+    """A fake clock: 2 s of data, a 20 s gap, 2 s of data at real time take 2 + 20 + 2 s;
+    with max_gap_wait_s=1.5 they take 2 + 1.5 + 2 s, and the data times are unchanged."""
+    import socket
+
+    from telemetry_tools import ChannelRegistry, ChannelSpec
+
+    reg = ChannelRegistry([ChannelSpec("a_g", "g", "acceleration", 100.0)])
+    blocks = [Block("g", k, k * 100_000_000 + (20_000_000_000 if k >= 20 else 0), 100.0,
+                    ("a_g",), np.zeros((10, 1), np.float32)) for k in range(40)]
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    try:
+        for cap, want in ((None, 24.0), (1.5, 5.5)):
+            now = [1000.0]
+            tx = UdpSender(*sink.getsockname(), registry=reg, speed=1.0, max_gap_wait_s=cap,
+                           clock=lambda: now[0], sleep=lambda d: now.__setitem__(0, now[0] + d))
+            for b in blocks:
+                tx.send_block(b)
+            tx.close()
+            # the last block goes when its last sample is due: 24 s (5.5 s) after the first
+            # sample's time, at which the sender's clock starts
+            assert now[0] - 1000.0 == pytest.approx(want, abs=1e-9)
+        got = []
+        sink.settimeout(0.5)
+        while True:
+            try:
+                pkt = decode_packet(sink.recv(2048))
+            except socket.timeout:
+                break
+            if getattr(pkt, "t0_ns", None) is not None:
+                got.append(pkt.t0_ns)
+        assert sorted(set(got)) == sorted(b.t0_ns for b in blocks)  # times as they were
+    finally:
+        sink.close()
+    with pytest.raises(ValueError, match="max_gap_wait_s"):
+        UdpSender("127.0.0.1", 9, max_gap_wait_s=-1)
