@@ -431,7 +431,9 @@ class RerunSink:
 
     @staticmethod
     def _start_server(host: str, port: int):
+        import os
         import shutil
+        import signal
         import socket
         import subprocess
         import sys
@@ -444,8 +446,11 @@ class RerunSink:
         if exe is None:
             raise TransportError("--rerun serve: the `rerun` command of rerun-sdk is not on "
                                  "PATH; pip install 'lco-toolkit[rerun]'")
+        # its own process group: the `rerun` entry point is a wrapper that runs the viewer
+        # binary as a child, and stopping must reach both
         proc = subprocess.Popen([exe, "--serve-grpc", "--bind", host, "--port", str(port)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                start_new_session=True)
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             if proc.poll() is not None:
@@ -457,7 +462,7 @@ class RerunSink:
                 if s.connect_ex((host, port)) == 0:
                     return proc
             time.sleep(0.1)
-        proc.kill()
+        os.killpg(proc.pid, signal.SIGKILL)
         raise TransportError(f"--rerun serve: rerun did not listen on {host}:{port} in 20 s")
 
     def _ensure(self) -> None:
@@ -491,4 +496,16 @@ class RerunSink:
         if self._server is not None:
             import atexit
 
-            atexit.register(self._server.terminate)
+            atexit.register(self.stop_server)
+
+    def stop_server(self) -> None:
+        """Stop the ``serve`` proxy (and the viewer binary it runs)."""
+        import os
+        import signal
+
+        if self._server is not None and self._server.poll() is None:
+            try:
+                os.killpg(self._server.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            self._server.wait(10)

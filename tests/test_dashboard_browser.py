@@ -99,7 +99,8 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
         seen, updates, points = {}, set(), []
         t0 = time.monotonic()
         while time.monotonic() - t0 < 120 and "alarm" not in seen:
-            updates.add(_text(drv, "updates"))
+            u = _text(drv, "updates")
+            updates.add(u)
             g, a = _text(drv, "guidance"), _text(drv, "alarm")
             if "ZERO LOAD" in g and "zero" not in seen:
                 seen["zero"] = time.monotonic()
@@ -107,29 +108,38 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
             if "KNOCK IT OFF" in a and "alarm" not in seen:
                 seen["alarm"] = time.monotonic()
                 drv.save_screenshot(str(ARTIFACTS / "dashboard_b_lco_alarm.png"))
-            points.append(drv.execute_script(
+            x = drv.execute_script(
                 "var g = document.querySelector('#hm .js-plotly-plot');"
                 "if (!(g && g.data && g.data.length && g.data[0].x.length)) return [0, 0, 0];"
                 "var x = g.data[0].x; return [x.length, x[x.length - 1],"
-                " g._fullLayout.xaxis.range[1]];"))
+                " g._fullLayout.xaxis.range[1]];")
+            points.append((*_counts(u), *x))
             time.sleep(0.2)
         drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
         return seen, updates, points
 
     seen, updates, points = _fly("ht_clearance_lco", 60, 4, watch)
     assert len(updates - {"", "0"}) >= 3, updates          # the charts were updated
-    n, x_last, x_right = np.array(points, dtype=float).T
-    assert n.max() > 100                                     # with hinge-moment data
-    # streamed: the browser's own trace grows at its end (extendData) and the x range
-    # follows it, while full redraws stay few (first draw, ground zero, gaps, the band)
-    moved = x_last[n > 0]
-    assert len(np.unique(moved)) >= 4 and np.all(np.diff(moved) >= 0), moved
-    assert np.all(np.abs(x_right - x_last)[n > 0] < 1.0), (x_right, x_last)
-    last = max(updates - {"", "0"}, key=lambda u: int(u.split()[0]))
-    n_upd, n_full = int(last.split()[0]), int(last.split("(")[1].split()[0])
-    assert n_full < 0.25 * n_upd * len(("hm", "surface", "airframe", "nz")), last
+    p = np.array(points, dtype=float)  # n updates, n full redraws, n points, last x, right
+    assert p[:, 2].max() > 100                               # with hinge-moment data
+    has = p[:, 2] > 0
+    assert np.all(np.diff(p[has, 3]) >= 0) and len(np.unique(p[has, 3])) >= 4
+    assert np.all(np.abs(p[has, 4] - p[has, 3]) < 1.0)      # the x range follows the data
+    # streamed: between two samples with no full redraw in between, updates came and the
+    # browser's own trace grew at its end (the points were appended, not redrawn)
+    streamed = [(a, b) for a, b in zip(p[:-1], p[1:]) if a[2] > 0 and b[1] == a[1]
+                and b[0] > a[0] and b[3] > a[3]]
+    assert streamed, points
     assert "zero" in seen and "alarm" in seen, seen
     assert seen["zero"] <= seen["alarm"]                     # ZERO LOAD, then the alarm
+
+
+def _counts(text):
+    """(updates, full redraws) from the page's "N (M full redraws)"."""
+    try:
+        return int(text.split()[0]), int(text.split("(")[1].split()[0])
+    except (IndexError, ValueError):
+        return 0, 0
 
 
 def test_scenario_a_shows_crossings_and_no_alarm():

@@ -180,7 +180,12 @@ def test_rerun_serve_listens_on_localhost_only():
         sink.blocks([Block("g", 0, 0, 100.0, ("a_g",), np.zeros((10, 1)))])
         sink.close()
     finally:
-        sink._server.terminate()
-        sink._server.wait(10)
+        sink.stop_server()
+    import time
+
+    t0 = time.monotonic()  # the viewer binary under the wrapper stops too
+    while _listening(port) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert _listening(port) == []
     with pytest.raises(Exception, match="serve:PORT|port must be"):
         RerunSink("serve:http", lambda: reg)
