@@ -220,7 +220,11 @@ def _cmd_monitor(args) -> int:
             print(str(e), flush=True)
 
     print(f"monitoring {args.source}; recording to {out}", flush=True)
-    report = Monitor(src, config=cfg, recorder=rec, sinks=sinks, on_event=show).run()
+    mon = Monitor(src, config=cfg, recorder=rec, sinks=sinks, on_event=show)
+    for s in sinks:
+        if hasattr(s, "on_operator"):
+            s.on_operator = mon.inject  # marks and acknowledgements go to the recording
+    report = mon.run()
     print(report)
     return 0
 

@@ -95,7 +95,7 @@ DEMO_GAP_WAIT_S = 2.0
 
 #: What the demo prints as it happens (the rest is in the dashboard and the recording).
 _SHOWN = {"zero_offset", "zero_band_enter", "zero_crossing", "zero_band_exit", "lco_onset",
-          "lco_end", "link", "data_gap"}
+          "lco_end", "link", "data_gap", "test_point", "note"}
 
 
 def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: float = 1.0,
@@ -151,7 +151,10 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
 
     sender.start()
     try:
-        report = Monitor(src, recorder=rec, sinks=sinks, on_event=show).run()
+        mon = Monitor(src, recorder=rec, sinks=sinks, on_event=show)
+        for s in sinks:
+            s.on_operator = mon.inject  # marks and acknowledgements go to the recording
+        report = mon.run()
     finally:
         stop.set()
         src.receiver.close()

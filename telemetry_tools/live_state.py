@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .blocks import Block, concat_blocks
-from .events import Event, EventKind
+from .events import Event, EventKind, Severity
 
 __all__ = ["LiveState", "MonitorStatus", "Alarm", "Mark"]
 
@@ -84,6 +84,9 @@ class LiveState:
         self.n_events = 0
         self.version = 0  # bumped on every change: a view redraws only when it moved
         self.epoch = 0    # bumped when time goes back (a replay seek, a sender restart)
+        #: Called with an Event for each operator action (a test-point mark, an alarm
+        #: acknowledged), e.g. ``Monitor.inject``, so that the recording holds them.
+        self.on_operator = None
         self._group_end: dict[str, int] = {}
 
     # -- sink ---------------------------------------------------------------------------
@@ -154,7 +157,11 @@ class LiveState:
             n = sum(not a.acknowledged for a in self._alarms)
             self._alarms = [Alarm(a.event, True) for a in self._alarms]
             self.version += 1
-            return n
+            t = self._latest_ns
+        if n and t is not None:
+            self._tell(Event(EventKind.NOTE, t, "operator", Severity.INFO, (),
+                             f"LCO alarm acknowledged by the operator ({n} standing)"))
+        return n
 
     def mark(self, label: str) -> Mark | None:
         """A test-point mark at the latest data time (None before any data)."""
@@ -164,7 +171,13 @@ class LiveState:
             m = Mark(self._latest_ns, label)
             self._marks.append(m)
             self.version += 1
-            return m
+        self._tell(Event(EventKind.TEST_POINT, m.t_ns, "operator", Severity.INFO, (),
+                         f"test-point mark: {label}"))
+        return m
+
+    def _tell(self, event: Event) -> None:
+        if self.on_operator is not None:
+            self.on_operator(event)
 
     # -- reading ------------------------------------------------------------------------
 

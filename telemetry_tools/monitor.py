@@ -202,6 +202,7 @@ class Monitor:
         self.sinks = [s if isinstance(s, QueuedSink) else QueuedSink(s) for s in sinks]
         self.max_hold_s = max_hold_s
         self.on_event = on_event
+        self._injected: queue.SimpleQueue = queue.SimpleQueue()
         self.status_every_s = 0.05  # wall time between status snapshots to the sinks
         self.delay_window = 2000    # blocks per group behind the link-delay figures
         self._delays: dict[str, deque] = {}
@@ -225,6 +226,21 @@ class Monitor:
         ev = gap.to_event()
         self.recorder.gap(gap)
         self._publish([ev], record=False)
+
+    def inject(self, event: Event) -> None:
+        """An event from another thread (the operator's test-point marks and alarm
+        acknowledgements from the dashboard): recorded and shown like a detector's, from
+        the ingest loop (at the next block, or at the end)."""
+        self._injected.put(event)
+
+    def _drain_injected(self) -> None:
+        events = []
+        while True:
+            try:
+                events.append(self._injected.get_nowait())
+            except queue.Empty:
+                break
+        self._publish(events)
 
     def _on_seek(self, t_ns: int) -> None:
         # detector state (filters, crossings, modal fits) does not carry across a jump in
@@ -298,6 +314,7 @@ class Monitor:
                 for s in self.sinks:
                     s.put_blocks([block])
                 self._publish(events)
+                self._drain_injected()
                 if arrival - last_status >= self.status_every_s:
                     last_status = arrival
                     st = self.status(arrival)
@@ -307,6 +324,7 @@ class Monitor:
                     break
             if self.pipeline is not None:
                 self._publish(self.pipeline.finish())
+            self._drain_injected()
             st = self.status(time.monotonic())
             for s in self.sinks:
                 s.put_status(st)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,8 @@ from telemetry_tools.monitor import Monitor, QueuedSink, open_source, stream_sce
 from telemetry_tools.pipeline import Pipeline
 from telemetry_tools.sources import RecordingSource, SimulatorSource
 from telemetry_tools.transfer import LinkRecorder
+
+FLIGHT_B = Path(__file__).resolve().parents[1] / "sample_flights" / "sim_b_lco.mcap"
 
 
 def signature(events):
@@ -159,6 +162,42 @@ def test_link_delay_is_measured_above_its_floor():
     mon.run()
     assert seen[21].delay_s >= 0.25 and seen[21].delay_p95_s >= 0.0
     assert seen[39].delay_s < 0.2 and seen[39].delay_p95_s >= seen[39].delay_s
+
+
+def test_operator_marks_and_acknowledgements_are_recorded(tmp_path):
+    """A test-point mark and an alarm acknowledgement made in the dashboard (another
+    thread) reach the recording as events at the data time they were made."""
+    from telemetry_tools.live_state import LiveState
+
+    src = RecordingSource(FLIGHT_B, end_ns=55_000_000_000, speed=20.0)
+    rec = LinkRecorder(tmp_path / "ops.mcap", registry=src.registry)
+    state = LiveState()
+    mon = Monitor(src, recorder=rec, sinks=[state])
+    state.on_operator = mon.inject
+    done = {}
+
+    def operator():
+        while (state.latest_ns or 0) < 30e9:
+            time.sleep(0.02)
+        done["mark"] = state.mark("TP 1 M0.60")
+        while state.alarm is None:
+            time.sleep(0.02)
+        done["ack"] = state.acknowledge()
+
+    th = threading.Thread(target=operator, daemon=True)
+    th.start()
+    report = mon.run()
+    th.join(10)
+    assert done["ack"] >= 1
+    with open_recording(tmp_path / "ops.mcap") as r:
+        ev = r.events
+    marks = [e for e in ev if e.kind.value == "test_point"]
+    assert [(e.t_ns, e.message, e.source) for e in marks] == [
+        (done["mark"].t_ns, "test-point mark: TP 1 M0.60", "operator")]
+    acks = [e for e in ev if e.kind.value == "note" and "acknowledged" in e.message]
+    onset = next(e for e in report.events if e.kind.value == "lco_onset")
+    assert len(acks) == 1 and acks[0].t_ns >= onset.t_ns
+    assert any(e.kind.value == "test_point" for e in state.event_list())  # and in the log
 
 
 def _start_monitor(tmp_path, *args):
