@@ -145,6 +145,8 @@ def run_monitor(path: Path, with_detectors: bool, browser: bool = False) -> dict
 
     ev_lat = [w - sent(end) for w, end, e in events if end is not None
               and e.kind.value not in ("data_gap", "link")]
+    lco_lat = [w - sent(end) for w, end, e in events if end is not None
+               and e.kind.value == "lco_onset"]
     r = np.array(renders, dtype=float) if renders else np.zeros((0, 2))
     dash_lat = []
     if len(r):
@@ -154,7 +156,7 @@ def run_monitor(path: Path, with_detectors: bool, browser: bool = False) -> dict
             k = np.searchsorted(r[o, 1], end)
             if k < len(r):
                 dash_lat.append(done_by[k] - sent(end))
-    return {"wall": wall, "cpu": cpu, "events": ev_lat, "dash": dash_lat,
+    return {"wall": wall, "cpu": cpu, "events": ev_lat, "lco": lco_lat, "dash": dash_lat,
             "renders": len(renders), "blocks": len(arrivals), "lag": sched["max_lag_s"],
             "arrival": [w - sent(e) for w, e in arrivals], "sizes": sizes, "browser": applied}
 
@@ -211,6 +213,19 @@ def main(argv=None) -> None:
     reg, blocks, dur = wide_stream(args.seconds, 0.05)
     first_flight = min(b.t0_ns for b in blocks if b.t0_ns > 5e9)
     blocks = compress_gap(blocks, first_flight, first_flight - int(5e9))
+    # at most 0.1 s per block, as SimulatorSource cuts them: a real encoder sends the slow
+    # group as it samples, not in the simulator's one-second bursts (which the sender
+    # would send only once the burst's end is due, seconds behind its first sample)
+    from telemetry_tools import Block
+
+    cut, seq = [], {}
+    for b in blocks:
+        step = max(1, int(0.1 * b.rate_hz))
+        for i in range(0, b.n_samples, step):
+            p = b.slice_samples(i, i + step)
+            seq[b.group] = seq.get(b.group, -1) + 1
+            cut.append(Block(p.group, seq[b.group], p.t0_ns, p.rate_hz, p.channels, p.data))
+    blocks = cut
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "wide.mcap"
         write_recording(path, blocks, registry=reg)
@@ -222,7 +237,10 @@ def main(argv=None) -> None:
           f"{1e3 * pct(mon['arrival'], 50):.1f} ms, 95th {1e3 * pct(mon['arrival'], 95):.1f} ms")
     print(f"  packet -> event: {len(mon['events'])} events, median "
           f"{1e3 * pct(mon['events'], 50):.1f} ms, 95th {1e3 * pct(mon['events'], 95):.1f} ms, "
-          f"max {1e3 * max(mon['events'], default=float('nan')):.1f} ms")
+          f"max {1e3 * max(mon['events'], default=float('nan')):.1f} ms (an event waits up to "
+          f"LIVE_HOLD_S = 2 s for the other group's values); LCO alarms ({len(mon['lco'])}): "
+          f"median {1e3 * pct(mon['lco'], 50):.1f} ms, max "
+          f"{1e3 * max(mon['lco'], default=float('nan')):.1f} ms")
     print(f"  packet -> dashboard update carrying it: median {1e3 * pct(mon['dash'], 50):.0f} "
           f"ms, 95th {1e3 * pct(mon['dash'], 95):.0f} ms ({mon['renders']} updates, "
           f"{mon['renders'] / mon['wall']:.1f} per s; target >= 4); update size median "
