@@ -188,17 +188,15 @@ def _cmd_monitor(args) -> int:
     from .pipeline import load_pipeline_config
     from .transfer import LinkRecorder
 
+    cfg = load_pipeline_config(args.config) if args.config else None
+    host, _, port = args.dashboard.rpartition(":")
+    if not args.headless and not port.isdigit():
+        raise LcoError(f"--dashboard {args.dashboard!r}: write HOST:PORT, e.g. 127.0.0.1:8050")
     src = open_source(args.source, speed=args.speed, duration_s=args.duration,
                       idle_timeout_s=args.idle_timeout)
-    out = args.record or datetime.datetime.now(datetime.timezone.utc).strftime(
-        "lco-monitor-%Y%m%dT%H%M%SZ.mcap")
-    rx = getattr(src, "receiver", None)
-    rec = LinkRecorder(out, registry=None if rx is not None else src.registry,
-                       metadata=getattr(src, "metadata", None), receiver=rx)
-    sinks = [RerunSink(args.rerun, lambda: src.registry)] if args.rerun else []
-    if sinks and sinks[0].url:
-        print(f"rerun view: rerun {sinks[0].url}", flush=True)
-    cfg = load_pipeline_config(args.config) if args.config else None
+    sinks = []
+    # the dashboard first, Rerun next, the recording last: a start-up error (a port in
+    # use) leaves no half-written recording and no Rerun proxy behind
     if not args.headless:
         try:
             from .dashboard import build_app, serve_dashboard
@@ -209,11 +207,22 @@ def _cmd_monitor(args) -> int:
 
         state = LiveState()
         sinks.append(state)
-        host, _, port = args.dashboard.rpartition(":")
+        control = getattr(src, "control", None)
+        if control is not None:
+            control.hold_at_end = True  # the end of a replay waits for a seek (or Ctrl-C)
         _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry,
-                                           replay=getattr(src, "control", None)),
+                                           replay=control),
                                  host=host or "127.0.0.1", port=int(port))
         print(f"dashboard: {url}", flush=True)
+    if args.rerun:
+        sinks.insert(0, RerunSink(args.rerun, lambda: src.registry))
+        if sinks[0].url:
+            print(f"rerun view: rerun {sinks[0].url}", flush=True)
+    out = args.record or datetime.datetime.now(datetime.timezone.utc).strftime(
+        "lco-monitor-%Y%m%dT%H%M%SZ.mcap")
+    rx = getattr(src, "receiver", None)
+    rec = LinkRecorder(out, registry=None if rx is not None else src.registry,
+                       metadata=getattr(src, "metadata", None), receiver=rx)
 
     def show(e):
         if not args.quiet:

@@ -202,7 +202,9 @@ class Monitor:
         self.sinks = [s if isinstance(s, QueuedSink) else QueuedSink(s) for s in sinks]
         self.max_hold_s = max_hold_s
         self.on_event = on_event
-        self._injected: queue.SimpleQueue = queue.SimpleQueue()
+        self._pub_lock = threading.RLock()  # the ingest loop and inject() publish
+        self._closed = False
+        self._last_end: dict[str, int] = {}
         self.status_every_s = 0.05  # wall time between status snapshots to the sinks
         self.delay_window = 2000    # blocks per group behind the link-delay figures
         self._delays: dict[str, deque] = {}
@@ -227,36 +229,39 @@ class Monitor:
         self.recorder.gap(gap)
         self._publish([ev], record=False)
 
-    def inject(self, event: Event) -> None:
+    def inject(self, event: Event) -> bool:
         """An event from another thread (the operator's test-point marks and alarm
-        acknowledgements from the dashboard): recorded and shown like a detector's, from
-        the ingest loop (at the next block, or at the end)."""
-        self._injected.put(event)
+        acknowledgements from the dashboard): recorded and shown at once, like a
+        detector's, also while no data comes. Returns False once the monitor has closed
+        its recording (the event could not be recorded)."""
+        with self._pub_lock:
+            if self._closed:
+                return False
+            self._publish_locked([event])
+            return True
 
-    def _drain_injected(self) -> None:
-        events = []
-        while True:
-            try:
-                events.append(self._injected.get_nowait())
-            except queue.Empty:
-                break
-        self._publish(events)
-
-    def _on_seek(self, t_ns: int) -> None:
-        # detector state (filters, crossings, modal fits) does not carry across a jump in
-        # time: they restart, and the log says so
+    def _restart_detectors(self, t_ns: int, why: str) -> None:
+        # detector state (filters, crossings, modal fits) does not carry across a jump back
+        # in time: the played segment is closed, the detectors restart, the log says so
         if self.pipeline is not None:
-            self._publish(self.pipeline.finish())  # the played segment ends at the jump
+            self._publish(self.pipeline.finish())
             self.pipeline = None
         self._delays.clear()  # data time jumped: the delay floor starts again
-        self.n_seeks += 1
+        self._last_end.clear()
         self._publish([Event(EventKind.NOTE, int(t_ns), "monitor", Severity.INFO, (),
-                             f"replay seek to t = {t_ns / 1e9:.1f} s: detectors restarted "
-                             f"(their state does not carry across a jump)")])
+                             f"{why}: detectors restarted (their state does not carry "
+                             f"across a jump in time)")])
+
+    def _on_seek(self, t_ns: int) -> None:
+        self.n_seeks += 1
+        self._restart_detectors(t_ns, f"replay seek to t = {t_ns / 1e9:.1f} s")
 
     def _publish(self, events: list[Event], record: bool = True) -> None:
-        if not events:
-            return
+        if events:
+            with self._pub_lock:
+                self._publish_locked(events, record)
+
+    def _publish_locked(self, events: list[Event], record: bool = True) -> None:
         self.events += events
         if record and self.recorder is not None:
             for e in events:
@@ -310,11 +315,16 @@ class Monitor:
                     self.recorder.record(block)
                 self.n_blocks += 1
                 self.n_samples += block.n_samples
+                last = self._last_end.get(block.group)
+                if last is not None and block.t0_ns < last - 1:
+                    self._restart_detectors(block.t0_ns, f"time went back in group "
+                                            f"{block.group!r} ({last / 1e9:.3f} s -> "
+                                            f"{block.t0_ns / 1e9:.3f} s: a sender restart)")
+                self._last_end[block.group] = block.end_ns
                 events = self._detect(block)
                 for s in self.sinks:
                     s.put_blocks([block])
                 self._publish(events)
-                self._drain_injected()
                 if arrival - last_status >= self.status_every_s:
                     last_status = arrival
                     st = self.status(arrival)
@@ -324,15 +334,16 @@ class Monitor:
                     break
             if self.pipeline is not None:
                 self._publish(self.pipeline.finish())
-            self._drain_injected()
             st = self.status(time.monotonic())
             for s in self.sinks:
                 s.put_status(st)
         finally:
-            for s in self.sinks:
-                s.close()
-            if self.recorder is not None:
-                self.recorder.close()
+            with self._pub_lock:
+                self._closed = True
+                for s in self.sinks:
+                    s.close()
+                if self.recorder is not None:
+                    self.recorder.close()
         return MonitorReport(
             self.recorder.output if self.recorder is not None else None, self.n_blocks,
             self.n_samples, self.recorder.n_samples if self.recorder is not None else 0,

@@ -43,6 +43,7 @@ class ReplayStatus:
     start_ns: int | None
     end_ns: int | None
     n_seeks: int
+    at_end: bool = False
 
 
 class ReplayControl:
@@ -64,6 +65,11 @@ class ReplayControl:
         self.start_ns: int | None = None
         self.end_ns: int | None = None
         self.n_seeks = 0
+        #: At the end of the recording, wait for a seek (or :meth:`stop`) instead of
+        #: ending the replay: the dashboard's operator can go back.
+        self.hold_at_end = False
+        self.at_end = False
+        self._stopped = False
 
     @staticmethod
     def _check_speed(speed) -> float:
@@ -80,6 +86,10 @@ class ReplayControl:
             self._generation += 1
             self._cv.notify_all()
 
+    def stop(self) -> None:
+        """End the replay (also while paused or held at the end)."""
+        self._change(_stopped=True)
+
     def pause(self) -> None:
         self._change(_paused=True)
 
@@ -89,12 +99,13 @@ class ReplayControl:
     def set_speed(self, speed: float) -> None:
         self._change(_speed=self._check_speed(speed))
 
-    def seek(self, t_ns: int) -> None:
-        """Go on from data time ``t_ns`` (clamped to the recording)."""
+    def seek(self, t_ns: int) -> int:
+        """Go on from data time ``t_ns`` (clamped to the recording); returns that time."""
         t = int(t_ns)
         if self.start_ns is not None:
             t = max(self.start_ns, min(t, self.end_ns if self.end_ns is not None else t))
         self._change(_seek=t)
+        return t
 
     @property
     def paused(self) -> bool:
@@ -107,7 +118,7 @@ class ReplayControl:
     def status(self) -> ReplayStatus:
         with self._cv:
             return ReplayStatus(self._paused, self._speed, self.position_ns, self.start_ns,
-                                self.end_ns, self.n_seeks)
+                                self.end_ns, self.n_seeks, self.at_end)
 
     def play(self, open_blocks: Callable[[int | None], Iterable[Block]], *,
              on_seek: Callable[[int], None] | None = None,
@@ -119,14 +130,21 @@ class ReplayControl:
         t_ref, wall_ref = 0, 0.0
         while True:
             b = next(it, None)
-            if b is None:
-                return
             while True:
                 with self._cv:
+                    if self._stopped:
+                        return
                     if self._seek is not None:
                         target, self._seek = self._seek, None
                         self.n_seeks += 1
+                        self.at_end = False
                         b = None
+                    elif b is None:  # the end of the recording
+                        if not self.hold_at_end:
+                            return
+                        self.at_end = True
+                        self._cv.wait(0.1)  # until a seek or stop
+                        continue
                     elif self._paused:
                         self._cv.wait(0.1)
                         gen = None
@@ -146,8 +164,6 @@ class ReplayControl:
                 if on_seek is not None:
                     on_seek(target)
                 b = next(it, None)
-                if b is None:
-                    return
             self.position_ns = b.end_ns
             yield b
 

@@ -91,9 +91,10 @@ class LinkRecorder:
             self._rec.write_block(target)
         except NonMonotonicTimeError as exc:
             self._segment[block.group] = k + 1
-            self.event(Event(EventKind.LINK, block.t0_ns, "udp", Severity.CAUTION,
+            self.event(Event(EventKind.LINK, block.t0_ns, "recorder", Severity.CAUTION,
                              block.channels[:1], f"group {block.group}: time went back "
-                             f"({exc}); recording continues in "
+                             f"(a sender restart or a replay seek: {exc}); recording "
+                             f"continues in "
                              f"{block.group}{RESTART_SUFFIX}{k + 1}"))
             self.record(block)  # counted there
             return

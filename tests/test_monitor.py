@@ -200,6 +200,30 @@ def test_operator_marks_and_acknowledgements_are_recorded(tmp_path):
     assert any(e.kind.value == "test_point" for e in state.event_list())  # and in the log
 
 
+def test_a_sender_restart_restarts_the_detectors():
+    """The same 55 s sent twice (a sender restarted, time going back): after the restart
+    the detectors find exactly what they found the first time."""
+    with open_recording(FLIGHT_B) as r:
+        blocks = list(r.iter_blocks(end_ns=55_000_000_000))
+        reg = r.registry
+
+    class Twice:
+        registry = reg
+
+        def __iter__(self):
+            return iter(blocks + blocks)
+
+    events = Monitor(Twice()).run().events
+    k = next(i for i, e in enumerate(events) if e.kind.value == "note"
+             and "time went back" in e.message)
+    once = Monitor(RecordingSource(FLIGHT_B, end_ns=55_000_000_000)).run().events
+
+    def key(evs):
+        return [(e.kind.value, e.t_ns, e.channels, e.message) for e in evs]
+    assert key(events[k + 1:]) == key(once)
+    assert sum(e.kind.value == "lco_onset" for e in once) >= 1
+
+
 def _start_monitor(tmp_path, *args):
     import subprocess
     import sys

@@ -72,6 +72,26 @@ def test_pause_holds_speed_bounds_the_pace_and_seek_goes_back():
         ctl.set_speed(0)
 
 
+def test_held_at_the_end_a_replay_waits_for_a_seek_back_then_stops_on_request():
+    ctl = ReplayControl(16.0)
+    ctl.hold_at_end = True
+    src = RecordingSource(FLIGHT, control=ctl, start_ns=130_000_000_000)
+    seen = []
+    th = _play(src, seen)
+    _wait(lambda: ctl.status().at_end)
+    assert seen[-1][1].end_ns == 144_000_000_000 and th.is_alive()
+    n = len(seen)
+    ctl.seek(ctl.end_ns)  # the slider's far end: still held, nothing to play
+    _wait(lambda: ctl.status().n_seeks == 1 and ctl.status().at_end)
+    ctl.seek(140_000_000_000)
+    _wait(lambda: len(seen) > n + 2)
+    assert 140_000_000_000 <= seen[n][1].t0_ns < 140_100_000_000
+    ctl.pause()
+    ctl.stop()  # also while paused
+    th.join(5)
+    assert not th.is_alive()
+
+
 def test_a_replay_sought_to_t_detects_what_a_replay_started_at_t_does():
     t_seek = 60_000_000_000  # before test point 2 (its LCO is at about 95 s)
     ref_src = RecordingSource(FLIGHT, start_ns=t_seek)
@@ -125,8 +145,7 @@ def test_dashboard_replay_panel_drives_the_control():
     assert seek_replay(ctl, "replay-back") == 40_000_000_000
     assert seek_replay(ctl, "replay-fwd") == 60_000_000_000
     assert seek_replay(ctl, "replay-seek-to", to_s="12.5") == 12_500_000_000
-    assert seek_replay(ctl, "replay-slider", slider_s=300.0) == 300_000_000_000
-    assert ctl._seek == 144_000_000_000  # clamped to the end of the recording
+    assert seek_replay(ctl, "replay-slider", slider_s=300.0) == 144_000_000_000  # clamped
     assert seek_replay(ctl, "replay-seek-to", to_s=None) is None
     ctl.pause()
     assert replay_text(ctl.status()).startswith("replay PAUSED at 4x | t = 50.0 s of 0.0-144.0")

@@ -80,15 +80,13 @@ def replay_panel(replay) -> html.Div:
 def seek_replay(replay, control_id: str, *, to_s=None, slider_s=None) -> int | None:
     """What the seek controls do: ``replay-seek-to`` / ``replay-slider`` go to a time in s,
     ``replay-back`` / ``replay-fwd`` jump 10 s from the current position. Returns the
-    target (ns), or None when there is nothing to do."""
+    target (ns, clamped to the recording), or None when there is nothing to do."""
     pos = replay.status().position_ns or replay.start_ns or 0
     target = {"replay-seek-to": None if to_s is None else int(float(to_s) * 1e9),
               "replay-slider": None if slider_s is None else int(float(slider_s) * 1e9),
               "replay-back": pos - 10_000_000_000,
               "replay-fwd": pos + 10_000_000_000}.get(control_id)
-    if target is not None:
-        replay.seek(target)
-    return target
+    return None if target is None else replay.seek(target)
 
 
 def replay_text(st) -> str:
@@ -96,7 +94,8 @@ def replay_text(st) -> str:
     if st is None:
         return ""
     pos = "-" if st.position_ns is None else f"{st.position_ns / 1e9:.1f}"
-    return (f"replay {'PAUSED' if st.paused else 'playing'} at {st.speed:g}x | t = {pos} s "
+    what = "at the END (seek to go on)" if st.at_end else "PAUSED" if st.paused else "playing"
+    return (f"replay {what} at {st.speed:g}x | t = {pos} s "
             f"of {(st.start_ns or 0) / 1e9:.1f}-{(st.end_ns or 0) / 1e9:.1f} s"
             + (f" | {st.n_seeks} seek(s)" if st.n_seeks else ""))
 
@@ -183,8 +182,8 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                      Output("replay-status", "children"),
                      Output("seen", "data"), Output("busy", "data", allow_duplicate=True)],
                   Input("go", "data"), State("window", "value"), State("seen", "data"),
-                  prevent_initial_call=True)
-    def _update(_n, window_s, seen):
+                  State("stream-done", "data"), prevent_initial_call=True)
+    def _update(_n, window_s, seen, applied):
         # seen: what this browser holds (state version, window, updates, full redraws, and
         # per chart the layout signature and last bin streamed), so each browser is sent
         # only the bins it does not have
@@ -196,12 +195,15 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
             link = fg.link_view(state.latest_status, time.monotonic())
             return ([dash.no_update] * (len(FAST_CHARTS) + 5)
                     + [link, dash.no_update, r_text, dash.no_update, False])
-        have = seen.get("charts") if seen.get("w") == window_s else None
+        have = dict(seen.get("charts") or {}) if seen.get("w") == window_s else None
+        if have and applied and applied.get("n") == seen.get("n"):
+            for cid in applied.get("failed", ()):
+                have.pop(cid, None)  # the browser could not apply it: redraw that chart
         f = render_fast(state, window_s, registry_of(), have, time.monotonic())
         n_upd = seen.get("n", 0) + 1
         n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
         nu = dash.no_update
-        stream = {"range": f.x_range_s,
+        stream = {"n": n_upd, "range": f.x_range_s,
                   "extend": {cid: c.extend for cid, c in zip(FAST_CHARTS, f.charts)
                              if c.extend is not None},
                   "follow": [cid for cid, c in zip(FAST_CHARTS, f.charts)
@@ -229,11 +231,14 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
 
     for tick, go, busy in (("tick", "go", "busy"), ("tick-slow", "go-slow", "busy-slow")):
         app.clientside_callback(
+            # busy holds when the request went out: one that failed or whose response was
+            # lost must not stop the updates (and the alarm banner) for good
             """function(n, busy) {
-                if (busy) { return [window.dash_clientside.no_update,
-                                    window.dash_clientside.no_update]; }
-                return [n, true];
-            }""",
+                if (busy && Date.now() - busy < %d) {
+                    return [window.dash_clientside.no_update,
+                            window.dash_clientside.no_update]; }
+                return [n, Date.now()];
+            }""" % BUSY_TIMEOUT_MS,
             [Output(go, "data"), Output(busy, "data")],
             Input(tick, "n_intervals"), State(busy, "data"))
 
@@ -279,11 +284,13 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
 #: rendered browser, more than a 4 Hz tick allows for four charts.
 _STREAM_JS = """function(s) {
     var nu = window.dash_clientside.no_update;
-    if (!s || !window.Plotly) { return nu; }
+    if (!s) { return nu; }
+    var failed = [];  // charts not applied: the server redraws them whole next time
+    if (!window.Plotly) { return {n: s.n, failed: Object.keys(s.extend)}; }
     var gd_of = function(id) { return document.querySelector('#' + id + ' .js-plotly-plot'); };
     Object.keys(s.extend).forEach(function(id) {
         var gd = gd_of(id), e = s.extend[id];
-        if (!(gd && gd.data)) { return; }
+        if (!(gd && gd.data && gd.data.length >= e[1].length)) { failed.push(id); return; }
         var upd = e[0], idx = e[1], max = e[2], xs = [], ys = [];
         idx.forEach(function(j, k) {
             xs.push(Array.from(gd.data[j].x || []).concat(upd.x[k]).slice(-max));
@@ -297,8 +304,11 @@ _STREAM_JS = """function(s) {
             if (gd && gd._fullLayout) { Plotly.relayout(gd, {'xaxis.range': s.range}); }
         });
     }
-    return nu;
+    return {n: s.n, failed: failed};
 }"""
+
+#: A request of the dashboard's not answered in this time is taken as lost (ms).
+BUSY_TIMEOUT_MS = 3000
 
 #: Redrawn at every tick (4 Hz): what the engineer watches during a test point.
 FAST_CHARTS = ("hm", "surface", "airframe", "nz")
@@ -355,8 +365,7 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
 
     Bins are fixed in time (:func:`~.figures.minmax_bins`) and only complete bins are sent,
     so the streamed points are exactly those a full redraw would draw. A redraw is sent when
-    the layout changes (window, channels, band, gaps or marks in view) or the browser is
-    more than a window behind.
+    the layout changes (window, channels, band, gaps or marks in view, time going back).
     """
     names = list(names)
     t_end = state.latest_ns
@@ -372,14 +381,18 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
     sig = repr((state.epoch, window_s, names, kw, gaps, [(m.t_ns, m.label) for m in marks]))
     first = left // bin_ns
     bins = dict((have or {}).get("bins") or {})
-    stream = (have is not None and have.get("sig") == sig and set(bins) == set(names)
-              and min(bins.values(), default=first) >= first - 1)
+    stream = have is not None and have.get("sig") == sig and set(bins) == set(names)
     xs, ys, traces = [], [], []
     for ch in names:
-        after = bins[ch] if stream else first - 1
+        # a channel more than a window behind (a group that stalled) goes on from the
+        # window's start, after a NaN that breaks its line: the others keep streaming
+        after = max(bins[ch], first - 1) if stream else first - 1
         t, y = state.series(ch, since_ns=(after + 1) * bin_ns)
         last = after if len(t) == 0 else max(after, int(t[-1] // bin_ns) - 1)
         td, yd = fg.minmax_bins(t, y, bin_ns, after + 1, last)
+        if stream and after > bins[ch] and len(td):
+            td = np.concatenate([[td[0] - 1], td])
+            yd = np.concatenate([[np.nan], yd])
         bins[ch] = last
         xs.append(np.round(td / 1e9, 4))
         ys.append(yd)
@@ -508,10 +521,24 @@ def _modal_rows(state: LiveState, hm_channel: str | None = None) -> list[tuple]:
 
 
 def serve_dashboard(app: dash.Dash, host: str = "127.0.0.1", port: int = 8050):
-    """Serve ``app`` on a background thread; returns ``(thread, url)``."""
+    """Serve ``app`` on a background thread; returns ``(thread, url)``.
+
+    The port is bound here, before the thread starts: a port in use (an old monitor still
+    serving) is a :class:`~telemetry_tools.errors.TransportError` at start, never a
+    dashboard that silently is not there.
+    """
+    from werkzeug.serving import make_server
+
+    from ..errors import TransportError
+
     logging.getLogger("werkzeug").setLevel(logging.WARNING)
-    th = threading.Thread(target=app.run, kwargs=dict(host=host, port=port, debug=False,
-                                                      use_reloader=False),
-                          name="dashboard", daemon=True)
+    try:
+        server = make_server(host, int(port), app.server, threaded=True)
+    except (OSError, SystemExit) as exc:  # werkzeug exits on a port in use
+        why = exc if isinstance(exc, OSError) else "address already in use"
+        raise TransportError(f"dashboard {host}:{port}: cannot serve there ({why}); "
+                             f"is another monitor running? give another with --dashboard "
+                             f"HOST:PORT") from None
+    th = threading.Thread(target=server.serve_forever, name="dashboard", daemon=True)
     th.start()
-    return th, f"http://{host}:{port}/"
+    return th, f"http://{host}:{server.server_port}/"
