@@ -441,6 +441,7 @@ class RerunSink:
         self._blueprint = flight_blueprint
         self.path = self.url = None
         self._server = None
+        self._band = None  # (t_ns, (offset, band)) last logged
         if mode.startswith("save:"):
             self.path = mode[5:]
         elif mode == "spawn":
@@ -461,32 +462,50 @@ class RerunSink:
     @staticmethod
     def _start_server(host: str, port: int):
         import os
-        import shutil
         import signal
         import socket
         import subprocess
         import sys
+        import tempfile
         from pathlib import Path
 
         from .errors import TransportError
 
-        exe = Path(sys.executable).parent / "rerun"
-        exe = str(exe) if exe.exists() else shutil.which("rerun")
-        if exe is None:
-            raise TransportError("--rerun serve: the `rerun` command of rerun-sdk is not on "
-                                 "PATH; pip install 'lco-toolkit[rerun]'")
-        # its own process group: the `rerun` entry point is a wrapper that runs the viewer
-        # binary as a child, and stopping must reach both
-        proc = subprocess.Popen([exe, "--serve-grpc", "--bind", host, "--port", str(port)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
+        try:  # the viewer binary itself (the `rerun` entry point is a wrapper around it)
+            import rerun_cli
+
+            exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+        except ImportError:
+            exe = Path(sys.executable).parent / "rerun"
+        if not exe.exists():
+            raise TransportError("--rerun serve: the rerun viewer binary of rerun-sdk is "
+                                 "missing; pip install 'lco-toolkit[rerun]'")
+        with socket.socket() as s:  # in use (another monitor's proxy)? say so, start nothing
+            try:
+                s.bind((host, port))
+            except OSError as exc:
+                raise TransportError(f"--rerun serve: {host}:{port} is not free ({exc}); "
+                                     f"give another port with serve:PORT") from None
+
+        def die_with_parent():  # Linux: the proxy ends when the monitor does, even killed
+            try:
+                import ctypes
+
+                ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # SET_PDEATHSIG
+            except OSError:
+                pass  # elsewhere the atexit stop is all there is
+
+        log = tempfile.TemporaryFile()
+        proc = subprocess.Popen([str(exe), "--serve-grpc", "--bind", host, "--port", str(port)],
+                                stdout=subprocess.DEVNULL, stderr=log, start_new_session=True,
+                                preexec_fn=die_with_parent if sys.platform == "linux" else None)
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             if proc.poll() is not None:
-                err = proc.stderr.read().decode(errors="replace").strip().splitlines()
+                log.seek(0)
+                err = log.read().decode(errors="replace").strip().splitlines()
                 raise TransportError(f"--rerun serve: rerun could not serve on {host}:{port} "
-                                     f"({err[-1] if err else 'exit ' + str(proc.returncode)}); "
-                                     f"is the port in use? give another with serve:PORT")
+                                     f"({err[-1] if err else 'exit ' + str(proc.returncode)})")
             with socket.socket() as s:
                 if s.connect_ex((host, port)) == 0:
                     return proc
@@ -515,6 +534,22 @@ class RerunSink:
     def events(self, events: list[Event]) -> None:
         self._ensure()
         self._logger.log_events(events)
+
+    #: Data time between two points of the live near-zero band (and at every change).
+    BAND_EVERY_NS = 1_000_000_000
+
+    def status(self, status) -> None:
+        """The hinge-moment band as the zero estimate and the flight move on."""
+        if not status.guidance or not status.t_ns:
+            return
+        self._ensure()
+        ch = sorted(status.guidance)[0]  # the dashboard's band: its first gauge
+        g = status.guidance[ch]
+        now = (g.offset_nm, g.band_nm)
+        last = self._band
+        if last is None or now != last[1] or status.t_ns - last[0] >= self.BAND_EVERY_NS:
+            self._logger.log_zero_band_at(status.t_ns, *now)
+            self._band = (status.t_ns, now)
 
     def close(self) -> None:
         if self._logger is not None:

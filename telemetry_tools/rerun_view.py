@@ -5,7 +5,7 @@ Every channel is a scalar series on the flight's time line, sent in batches with
 paths follow the dashboard's panels::
 
     /hinge_moment/<channel>           hinge-moment gauges, and /hinge_moment/zero_band/{upper,lower}
-    /acceleration/<channel>           accelerometers
+    /acceleration/{surface,airframe}/<channel>   accelerometers
     /flight/<channel>                 Nz, Mach, CAS, altitude, dynamic pressure
     /other/<channel>                  everything else
     /events                           every event as a text log, with its level
@@ -33,7 +33,8 @@ from .channels import ChannelRegistry
 from .detector_base import FLIGHT_KEYS
 from .events import Event, EventKind, Severity
 
-__all__ = ["RerunLogger", "RrdSummary", "flight_blueprint", "write_rrd", "TIMELINE"]
+__all__ = ["RerunLogger", "RrdSummary", "flight_blueprint", "write_rrd", "TIMELINE",
+           "band_from_events", "entity_of"]
 
 TIMELINE = "flight_time"
 #: Times above this are epoch nanoseconds (after 1973), below it a duration from zero.
@@ -48,7 +49,9 @@ def entity_of(spec) -> str:
     if spec.quantity == "hinge_moment":
         return f"hinge_moment/{spec.name}"
     if spec.quantity == "acceleration" and spec.name not in FLIGHT_KEYS:
-        return f"acceleration/{spec.name}"
+        # the dashboard's two panels (telemetry_tools.dashboard.app.panel_channels)
+        side = "surface" if "surface" in spec.name else "airframe"
+        return f"acceleration/{side}/{spec.name}"
     if spec.name in FLIGHT_KEYS:
         return f"flight/{spec.name}"
     return f"other/{spec.name}"
@@ -69,18 +72,50 @@ def _set_time(rec: rr.RecordingStream, t_ns: int) -> None:
 
 
 def flight_blueprint(registry: ChannelRegistry) -> rrb.Blueprint:
-    """Views laid out as the dashboard's: hinge moment with its band, accelerations, flight
-    condition, modal trends, and the event log."""
-    quantities = {entity_of(s).split("/")[0] for s in registry}
-    strips = [rrb.TimeSeriesView(origin=f"/{q}", name=name) for q, name in (
-        ("hinge_moment", "Hinge moment (N·m) and near-zero band"),
-        ("acceleration", "Accelerations (g)"), ("flight", "Nz, Mach, CAS, altitude, q"),
-        ("other", "Other channels")) if q in quantities]
-    modal = rrb.Horizontal(rrb.TimeSeriesView(origin="/modal", name="Modal frequency and damping"))
+    """Views laid out as the dashboard's, top to bottom: hinge moment with its band, surface
+    accelerations, airframe accelerations, Nz, then Mach / CAS / altitude side by side,
+    other channels, modal trends; the event log on the right."""
+    paths = {"/" + entity_of(s) for s in registry}
+
+    def has(prefix):
+        return any(p == prefix or p.startswith(prefix + "/") for p in paths)
+
+    strips = [rrb.TimeSeriesView(origin=o, name=n) for o, n in (
+        ("/hinge_moment", "Hinge moment (N·m) and near-zero band"),
+        ("/acceleration/surface", "Surface accelerations (g)"),
+        ("/acceleration/airframe", "Airframe accelerations (g)"),
+        ("/flight/nz_g", "Nz (g)")) if has(o)]
+    flight = [rrb.TimeSeriesView(origin=o, name=n) for o, n in (
+        ("/flight/mach", "Mach"), ("/flight/cas_kt", "CAS (kt)"),
+        ("/flight/altitude_ft", "Altitude (ft)")) if has(o)]
+    if flight:
+        strips.append(rrb.Horizontal(*flight))
+    rest = sorted(p for p in paths if p.startswith("/flight/") and p not in (
+        "/flight/nz_g", "/flight/mach", "/flight/cas_kt", "/flight/altitude_ft"))
+    if rest:
+        strips.append(rrb.TimeSeriesView(origin="/flight", contents=[f"+ {p}" for p in rest],
+                                         name="Other flight data"))
+    if has("/other"):
+        strips.append(rrb.TimeSeriesView(origin="/other", name="Other channels"))
+    strips.append(rrb.TimeSeriesView(origin="/modal", name="Modal frequency and damping"))
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(*strips, modal), rrb.TextLogView(origin="/events", name="Events"),
+        rrb.Horizontal(rrb.Vertical(*strips), rrb.TextLogView(origin="/events", name="Events"),
                        column_shares=[3, 1]),
         collapse_panels=True)
+
+
+def band_from_events(events) -> dict[str, tuple[float, float]]:
+    """Hinge-moment channel -> (zero offset, band half-width), N·m, from recorded events:
+    the last zero-offset estimate and the band the crossing events were made with."""
+    offset, band = {}, {}
+    for e in events:
+        for q in e.values:
+            if e.kind == EventKind.ZERO_OFFSET and q.name == "offset" and e.channels:
+                offset[e.channels[0]] = q.value
+            elif q.name == "band" and e.channels and e.kind in (
+                    EventKind.ZERO_BAND_ENTER, EventKind.ZERO_BAND_EXIT):
+                band[e.channels[0]] = q.value
+    return {ch: (offset.get(ch, 0.0), b) for ch, b in band.items()}
 
 
 class RerunLogger:
@@ -164,6 +199,13 @@ class RerunLogger:
             self.rec.send_columns(f"hinge_moment/zero_band/{side}", indexes=[_time_column(t)],
                                   columns=rr.Scalars.columns(scalars=np.full(2, v)))
 
+    def log_zero_band_at(self, t_ns: int, offset_nm: float, band_nm: float) -> None:
+        """One point of the near-zero band at ``t_ns`` (the live view, as the zero
+        estimate and the data move on)."""
+        _set_time(self.rec, t_ns)
+        self.rec.log("hinge_moment/zero_band/upper", rr.Scalars(offset_nm + band_nm))
+        self.rec.log("hinge_moment/zero_band/lower", rr.Scalars(offset_nm - band_nm))
+
     def flush(self) -> None:
         for key in list(self._pending):
             self._send(key)
@@ -216,6 +258,8 @@ def write_rrd(recording_path, out_path, *, detect: bool | None = None, config=No
                 log.log_zero_band(z.offset_nm or 0.0, z.config.band)
         else:
             log.log_events(sorted(stored, key=lambda e: e.t_ns))
+            for offset, band in band_from_events(stored).values():
+                log.log_zero_band(offset, band)
         rec.flush()
         rec.disconnect()
     finally:

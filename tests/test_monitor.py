@@ -160,7 +160,7 @@ def test_link_delay_is_measured_above_its_floor():
 
     mon = Monitor(Src())
     mon.run()
-    assert seen[21].delay_s >= 0.25 and seen[21].delay_p95_s >= 0.0
+    assert seen[21].delay_s >= 0.25 and seen[21].delay_p95_s <= seen[21].delay_s  # the worst
     assert seen[39].delay_s < 0.2 and seen[39].delay_p95_s >= seen[39].delay_s
 
 

@@ -132,10 +132,15 @@ def test_the_monitors_rerun_sink_saves_every_channel_and_event(tmp_path):
     """``lco monitor --rerun save:FILE``: the monitor's own Rerun sink, read back."""
     from telemetry_tools.monitor import Monitor, RerunSink
 
-    src = RecordingSource(SAMPLE, end_ns=55_000_000_000)  # ground run and TP1 (LCO at 48 s)
+    # paced (20x real time): a replay as fast as the disk goes outruns any viewer, and the
+    # sink would drop (and count) blocks by design
+    src = RecordingSource(SAMPLE, end_ns=55_000_000_000, speed=20.0)  # TP1: LCO at 48 s
     out = tmp_path / "live.rrd"
     sink = RerunSink(f"save:{out}", lambda: src.registry)
-    report = Monitor(src, sinks=[sink]).run()
+    from telemetry_tools.transfer import LinkRecorder
+
+    rec = LinkRecorder(tmp_path / "live.mcap", registry=src.registry)
+    report = Monitor(src, recorder=rec, sinks=[sink]).run()
     assert not report.sink_errors and report.sink_drops["rerun"] == (0, 0)
     series, events = read_rrd(out)
     with open_recording(SAMPLE) as rec:
@@ -148,6 +153,18 @@ def test_the_monitors_rerun_sink_saves_every_channel_and_event(tmp_path):
     assert sorted((t, txt) for t, txt, _ in events) == sorted(
         (e.t_ns, f"[{e.kind.value}] {e.message}") for e in report.events)
     assert any(e.kind == EventKind.LCO_ONSET for e in report.events)
+    # the live band: points at the gauge's zero +- its band, once the zero is measured
+    off = next(e for e in report.events if e.kind == EventKind.ZERO_OFFSET)
+    up = series["/hinge_moment/zero_band/upper"][1]
+    lo = series["/hinge_moment/zero_band/lower"][1]
+    assert len(up) >= 10 and np.allclose((up - lo)[-5:], 800.0)
+    assert np.isclose(up[-1], off.value("offset").value + 400.0, atol=1.0)
+    # `lco rerun` of the monitor's recording: its own events, and the band from them
+    summary = write_rrd(tmp_path / "live.mcap", tmp_path / "again.rrd")
+    assert summary.events_from == "recording" and summary.events == len(report.events)
+    series2, _ = read_rrd(tmp_path / "again.rrd")
+    assert np.allclose(series2["/hinge_moment/zero_band/upper"][1],
+                       off.value("offset").value + 400.0)
 
 
 def _listening(port):
@@ -187,5 +204,37 @@ def test_rerun_serve_listens_on_localhost_only():
     while _listening(port) and time.monotonic() - t0 < 10:
         time.sleep(0.1)
     assert _listening(port) == []
-    with pytest.raises(Exception, match="serve:PORT|port must be"):
+    with pytest.raises(Exception, match="port must be"):
         RerunSink("serve:http", lambda: reg)
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")
+def test_rerun_serve_port_in_use_is_an_error_and_the_proxy_dies_with_a_killed_monitor():
+    import signal
+    import socket
+    import time
+
+    from telemetry_tools.errors import TransportError
+    from telemetry_tools.monitor import RerunSink
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(TransportError, match=f"127.0.0.1:{port} is not free"):
+            RerunSink(f"serve:{port}", lambda: None)
+    # a monitor process holding a served view, killed with SIGKILL: no proxy is left
+    code = ("import time; from telemetry_tools.monitor import RerunSink; "
+            f"s = RerunSink('serve:{port}', lambda: None); print('up', flush=True); "
+            "time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        assert _listening(port) == ["127.0.0.1"]
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    t0 = time.monotonic()
+    while _listening(port) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert _listening(port) == []
