@@ -121,6 +121,7 @@ def run_monitor(path: Path, with_detectors: bool, browser: bool = False) -> dict
         th_b.start()
     w0 = time.monotonic()
     c0 = time.thread_time()
+    p0 = time.process_time()  # every thread: sinks, recorder flush, the Dash server
     if with_detectors:
         th = threading.Thread(target=dashboard, daemon=True)
         th.start()
@@ -132,6 +133,7 @@ def run_monitor(path: Path, with_detectors: bool, browser: bool = False) -> dict
         for _ in Tapped():
             pass
     cpu["monitor"] = time.thread_time() - c0  # this thread: receive, detect, feed the sinks
+    cpu["process"] = time.process_time() - p0
     wall = time.monotonic() - w0 - 2.0        # less the idle timeout at the end
     out, _ = tx.communicate(timeout=60)
     sched = json.loads(out.strip().splitlines()[-1])
@@ -231,6 +233,7 @@ def main(argv=None) -> None:
         write_recording(path, blocks, registry=reg)
         ref = run_monitor(path, with_detectors=False)
         mon = run_monitor(path, with_detectors=True, browser=args.browser)
+    b = mon["browser"]
     print(f"32 channels at 2 kHz over UDP at 1x real time (sender in another process), "
           f"{mon['blocks']} packets-blocks, {mon['wall']:.0f} s")
     print(f"  arrival (receiver reorder hold + scheduling): median "
@@ -245,15 +248,14 @@ def main(argv=None) -> None:
           f"ms, 95th {1e3 * pct(mon['dash'], 95):.0f} ms ({mon['renders']} updates, "
           f"{mon['renders'] / mon['wall']:.1f} per s; target >= 4); update size median "
           f"{pct(mon['sizes'], 50) / 1e3:.1f} kB, first (full) {mon['sizes'][0] / 1e3:.0f} kB")
-    share = (mon["cpu"]["monitor"] + mon["cpu"].get("dashboard", 0.0)) / mon["wall"]
-    ref_share = ref["cpu"]["monitor"] / ref["wall"]
-    print(f"  CPU share of one core: monitor (receive, detectors, sinks) "
-          f"{100 * mon['cpu']['monitor'] / mon['wall']:.1f} % + dashboard updates "
-          f"{100 * mon['cpu'].get('dashboard', 0.0) / mon['wall']:.1f} % = {100 * share:.1f} %; "
-          f"reference, a bare receiver of the same stream: {100 * ref_share:.1f} % "
-          f"(ratio {share / max(ref_share, 1e-9):.1f}x); sender max lag "
-          f"{1e3 * mon['lag']:.1f} ms")
-    b = mon["browser"]
+    share = mon["cpu"]["process"] / mon["wall"]
+    ref_share = ref["cpu"]["process"] / ref["wall"]
+    print(f"  CPU share of one core, the whole monitor process: {100 * share:.1f} % (of it: "
+          f"ingest thread {100 * mon['cpu']['monitor'] / mon['wall']:.1f} %, dashboard "
+          f"updates {100 * mon['cpu'].get('dashboard', 0.0) / mon['wall']:.1f} %, the rest "
+          f"sink threads, recorder flush{', Dash server' if b else ''}); reference, a bare "
+          f"receiver of the same stream: {100 * ref_share:.1f} % (ratio "
+          f"{share / max(ref_share, 1e-9):.1f}x); sender max lag {1e3 * mon['lag']:.1f} ms")
     if b:
         print(f"  headless Chromium (software rendering, same 2 cores): {b['rate']:.1f} updates "
               f"applied per s; hinge-moment chart's right edge behind the latest data: median "
