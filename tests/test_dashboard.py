@@ -300,3 +300,20 @@ def _walk(node):
             yield from _walk(c)
     elif children is not None and hasattr(children, "children"):
         yield from _walk(children)
+
+
+def test_strip_charts_draw_the_picked_channels_or_the_first_few():
+    from telemetry_tools.dashboard.app import MAX_TRACES, shown_channels
+
+    names = ("hinge_moment_nm",) + tuple(f"accel_{k:02d}_g" for k in range(12))
+    st = LiveState()
+    st.blocks([Block("fast", 0, 0, 2000.0, names,
+                     np.random.default_rng(23).standard_normal((400, len(names))))])
+    f = render_fast(st, 10, None)
+    air = f.figures[FAST_CHARTS.index("airframe")]
+    assert [d["name"] for d in air["data"]] == [f"accel_{k:02d}_g" for k in range(MAX_TRACES)]
+    assert air["layout"]["title"]["text"] == f"Airframe accelerations ({MAX_TRACES} of 12 shown)"
+    f2 = render_fast(st, 10, None, shown={"airframe": ["accel_07_g", "gone_g"]})
+    air2 = f2.figures[FAST_CHARTS.index("airframe")]
+    assert [d["name"] for d in air2["data"]] == ["accel_07_g"]
+    assert shown_channels(["a", "b"], []) == ["a", "b"]

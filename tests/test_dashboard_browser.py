@@ -146,10 +146,30 @@ def test_scenario_a_shows_crossings_and_no_alarm():
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
 
     def watch(drv, mon, state):
+        from selenium.webdriver.support.ui import WebDriverWait
+
         alarm = False
         t0 = time.monotonic()
+        picked = None
         while time.monotonic() - t0 < 120 and mon.is_alive():
             alarm |= "KNOCK IT OFF" in _text(drv, "alarm")
+            if picked is None and time.monotonic() - t0 > 8:
+                # the operator picks one airframe channel: that chart draws it alone
+                from selenium.webdriver.common.keys import Keys
+
+                drv.find_element("id", "airframe-channels").click()  # opens, search focused
+                time.sleep(0.5)
+                drv.switch_to.active_element.send_keys("pilot_seat")
+                opt = ("//*[contains(@class, 'dash-options-list-option-text')]"
+                       "[normalize-space(.)='accel_pilot_seat_g']")
+                WebDriverWait(drv, 20).until(lambda d: d.find_elements("xpath", opt))
+                drv.find_elements("xpath", opt)[-1].click()
+                drv.switch_to.active_element.send_keys(Keys.ESCAPE)
+                WebDriverWait(drv, 20).until(lambda d: d.execute_script(
+                    "var g = document.querySelector('#airframe .js-plotly-plot');"
+                    "return g && g.data.filter(function(t) { return t.name != 'data gap'; })"
+                    ".map(function(t) { return t.name; }).join(',');") == "accel_pilot_seat_g")
+                picked = True
             time.sleep(0.25)
         time.sleep(2.0)  # the last slow update (event log)
         alarm |= "KNOCK IT OFF" in _text(drv, "alarm")
@@ -158,6 +178,8 @@ def test_scenario_a_shows_crossings_and_no_alarm():
         return alarm, table, state
 
     alarm, table, state = _fly("ht_clearance_lco_free", 70, 8, watch)
+    # both airframe channels were there; only the picked one was drawn (checked in watch)
+    assert {"accel_fuselage_aft_g", "accel_pilot_seat_g"} <= set(state.channels())
     crossings = [e for e in state.event_list() if e.kind.value == "zero_crossing"]
     assert len(crossings) >= 2 and "zero_crossing" in table
     assert not alarm and state.alarm is None

@@ -19,7 +19,7 @@ from ..sources import ReplayControl
 from . import figures as fg
 
 __all__ = ["build_app", "render", "render_fast", "render_slow", "stream_chart",
-           "replay_panel", "replay_text", "seek_replay",
+           "replay_panel", "replay_text", "seek_replay", "shown_channels", "MAX_TRACES",
            "serve_dashboard", "panel_channels", "ChartUpdate", "FastRender"]
 
 _BANNER = {"padding": "10px 14px", "fontSize": "22px", "fontWeight": "bold",
@@ -128,8 +128,10 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                       style={"marginLeft": "20px"}),
             html.Button("Mark test point", id="mark", n_clicks=0),
         ], style={"display": "flex", "gap": "8px", "alignItems": "center"}),
-        dcc.Graph(id="hm", **graph), dcc.Graph(id="surface", **graph),
-        dcc.Graph(id="airframe", **graph), dcc.Graph(id="nz", **graph),
+        *[html.Div([dcc.Dropdown(id=f"{cid}-channels", multi=True, options=[],
+                                 placeholder=f"channels shown (default: the first {MAX_TRACES})",
+                                 style={"fontSize": "12px"}),
+                    dcc.Graph(id=cid, **graph)]) for cid in FAST_CHARTS],
         html.Div([dcc.Graph(id="mach", **graph, style={"flex": 1}),
                   dcc.Graph(id="cas", **graph, style={"flex": 1}),
                   dcc.Graph(id="altitude", **graph, style={"flex": 1})],
@@ -182,15 +184,19 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                      Output("replay-status", "children"),
                      Output("seen", "data"), Output("busy", "data", allow_duplicate=True)],
                   Input("go", "data"), State("window", "value"), State("seen", "data"),
-                  State("stream-done", "data"), prevent_initial_call=True)
-    def _update(_n, window_s, seen, applied):
+                  State("stream-done", "data"),
+                  [State(f"{cid}-channels", "value") for cid in FAST_CHARTS],
+                  prevent_initial_call=True)
+    def _update(_n, window_s, seen, applied, *picked):
         # seen: what this browser holds (state version, window, updates, full redraws, and
         # per chart the layout signature and last bin streamed), so each browser is sent
         # only the bins it does not have
         version = state.version
         seen = seen or {}
         r_text = replay_text(replay.status()) if replay is not None else ""
-        if seen.get("v") == version and seen.get("w") == window_s:
+        picked = list(picked)
+        shown = dict(zip(FAST_CHARTS, picked))
+        if seen.get("v") == version and seen.get("w") == window_s and seen.get("p") == picked:
             # nothing new; the link line still ages (a stale link must show)
             link = fg.link_view(state.latest_status, time.monotonic())
             return ([dash.no_update] * (len(FAST_CHARTS) + 5)
@@ -199,7 +205,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         if have and applied and applied.get("n") == seen.get("n"):
             for cid in applied.get("failed", ()):
                 have.pop(cid, None)  # the browser could not apply it: redraw that chart
-        f = render_fast(state, window_s, registry_of(), have, time.monotonic())
+        f = render_fast(state, window_s, registry_of(), have, time.monotonic(), shown)
         n_upd = seen.get("n", 0) + 1
         n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
         nu = dash.no_update
@@ -211,7 +217,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         return ([nu if c.figure is None else c.figure for c in f.charts]
                 + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
                    f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)", r_text,
-                   {"v": version, "w": window_s, "n": n_upd, "full": n_full,
+                   {"v": version, "w": window_s, "p": picked, "n": n_upd, "full": n_full,
                     "charts": {cid: c.have for cid, c in zip(FAST_CHARTS, f.charts)}},
                    False])
 
@@ -220,14 +226,19 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
 
     @app.callback([Output(i, "figure") for i in SLOW_CHARTS]
                   + [Output("events", "data"), Output("seen-slow", "data"),
-                     Output("busy-slow", "data", allow_duplicate=True)],
+                     Output("busy-slow", "data", allow_duplicate=True)]
+                  + [Output(f"{cid}-channels", "options") for cid in FAST_CHARTS],
                   Input("go-slow", "data"), State("window", "value"),
                   State("seen-slow", "data"), prevent_initial_call=True)
     def _update_slow(_n, window_s, seen):
         version = state.version
         if seen and seen[0] == version and seen[1] == window_s:
-            return [dash.no_update] * (len(SLOW_CHARTS) + 2) + [False]
-        return cached("slow", version, window_s, render_slow) + [[version, window_s, 0], False]
+            return [dash.no_update] * (len(SLOW_CHARTS) + 2) + [False] + [dash.no_update] * len(
+                FAST_CHARTS)
+        chans = panel_channels(state.channels(), registry_of())
+        options = [[{"label": c, "value": c} for c in chans[_PANEL[cid]]] for cid in FAST_CHARTS]
+        return (cached("slow", version, window_s, render_slow)
+                + [[version, window_s, 0], False] + options)
 
     for tick, go, busy in (("tick", "go", "busy"), ("tick-slow", "go-slow", "busy-slow")):
         app.clientside_callback(
@@ -306,6 +317,13 @@ _STREAM_JS = """function(s) {
     }
     return {n: s.n, failed: failed};
 }"""
+
+#: Traces a strip chart draws unless the operator picks others: each SVG trace costs the
+#: browser about 4 ms per redraw (software rendering), and a chart of 18 overlaid
+#: accelerometers is unreadable anyway.
+MAX_TRACES = 4
+#: Which panel_channels() list each fast chart draws from.
+_PANEL = {"hm": "hinge_moment", "surface": "surface", "airframe": "airframe", "nz": "nz"}
 
 #: A request of the dashboard's not answered in this time is taken as lost (ms).
 BUSY_TIMEOUT_MS = 3000
@@ -408,8 +426,17 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
                               _max_points(window_s)], have)
 
 
+def shown_channels(all_names, picked=None) -> list[str]:
+    """The channels a strip chart draws: those the operator picked (still present), else
+    the first MAX_TRACES (every channel is still watched by the detectors)."""
+    if picked:
+        return [c for c in picked if c in all_names]
+    return list(all_names)[:MAX_TRACES]
+
+
 def render_fast(state: LiveState, window_s: float, registry,
-                have: dict | None = None, now_s: float | None = None) -> FastRender:
+                have: dict | None = None, now_s: float | None = None,
+                shown: dict | None = None) -> FastRender:
     """Strip charts of FAST_CHARTS (full, or streamed from what the browser ``have``s: chart
     id -> :attr:`ChartUpdate.have`), guidance, alarm and link health (``now_s``: the
     monitor's ``time.monotonic()``, for the age of the latest data): a pure function of its
@@ -425,12 +452,18 @@ def render_fast(state: LiveState, window_s: float, registry,
         # rounded: the band moves with each ground-zero estimate, a redraw needs a real move
         zero, half = float(f"{band[0]:.4g}"), float(f"{band[1]:.4g}")
         hm_kw = {"zero": zero, "band": (zero - half, zero + half)}
-    specs = (("hm", "Hinge moment", hm, "N·m", hm_kw),
-             ("surface", "Surface accelerations", chans["surface"], "g", {}),
-             ("airframe", "Airframe accelerations", chans["airframe"], "g", {}),
-             ("nz", "Nz", chans["nz"], "g", {}))
-    charts = tuple(stream_chart(state, title, names, unit, window_s, have.get(cid), **kw)
-                   for cid, title, names, unit, kw in specs)
+    shown = shown or {}
+    titles = {"hm": "Hinge moment", "surface": "Surface accelerations",
+              "airframe": "Airframe accelerations", "nz": "Nz"}
+    charts = []
+    for cid in FAST_CHARTS:
+        every = chans[_PANEL[cid]]
+        names = shown_channels(every, shown.get(cid))
+        title = titles[cid] + (f" ({len(names)} of {len(every)} shown)"
+                               if len(names) < len(every) else "")
+        charts.append(stream_chart(state, title, names, "N·m" if cid == "hm" else "g",
+                                   window_s, have.get(cid), **(hm_kw if cid == "hm" else {})))
+    charts = tuple(charts)
     t_end = state.latest_ns
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
                                           round(t_end / 1e9, 4)]
