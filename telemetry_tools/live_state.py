@@ -99,11 +99,14 @@ class LiveState:
         with self._lock:
             for b in blocks:
                 if b.t0_ns < self._group_end.get(b.group, b.t0_ns) - 1:
-                    # time went back: the window starts again (events and marks stay)
+                    # time went back: the window starts again. Events and marks stay (the
+                    # log says what was played); an alarm raised later than the new time
+                    # is withdrawn, as it would be raised again when its data comes
                     self._groups.clear()
                     self._pending.clear()
                     self._group_end.clear()
                     self._latest_ns = None
+                    self._alarms = [a for a in self._alarms if a.event.t_ns <= b.t0_ns]
                     self.epoch += 1
                 self._group_end[b.group] = b.end_ns
                 pend = self._pending.setdefault(b.group, [])

@@ -317,3 +317,22 @@ def test_strip_charts_draw_the_picked_channels_or_the_first_few():
     air2 = f2.figures[FAST_CHARTS.index("airframe")]
     assert [d["name"] for d in air2["data"]] == ["accel_07_g"]
     assert shown_channels(["a", "b"], []) == ["a", "b"]
+
+
+def test_time_going_back_restarts_the_window_and_withdraws_later_alarms():
+    st = LiveState()
+
+    def blk(k):
+        return Block("fast", k, k * 50_000_000, 2000.0, ("a_g",), np.zeros((100, 1)))
+    st.blocks([blk(k) for k in range(40)])           # 0 .. 2 s
+    st.events([_onset(0.5), _onset(1.5)])
+    before = stream_chart(st, "Acc", ["a_g"], "g", 10.0)
+    assert stream_chart(st, "Acc", ["a_g"], "g", 10.0, before.have).figure is None
+    epoch = st.epoch
+    st.blocks([blk(20)])                               # back to 1.0 s (a seek)
+    assert st.epoch == epoch + 1 and st.latest_ns == 1_050_000_000
+    t, _ = st.series("a_g")
+    assert t[0] == 1_000_000_000 and len(t) == 100     # the old window is gone
+    assert st.alarm is not None and st.alarm.event.t_ns == 500_000_000  # 1.5 s withdrawn
+    u = stream_chart(st, "Acc", ["a_g"], "g", 10.0, before.have)
+    assert u.figure is not None                        # a new epoch: redrawn whole
