@@ -216,9 +216,9 @@ class Monitor:
         if recorder is not None and hasattr(source, "on_gap"):
             source.on_gap = self._on_gap
             source.on_late = recorder.late
+        self.n_seeks = 0
         if hasattr(source, "on_seek"):
             source.on_seek = self._on_seek
-        self.n_seeks = 0
 
     @property
     def sink_drops(self) -> dict[str, tuple[int, int]]:
@@ -358,8 +358,9 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
 
     ``speed`` paces simulated and replayed data (multiple of real time; None or 0: as fast
     as possible); UDP data comes at the sender's pace. A paced replay carries a
-    :class:`~telemetry_tools.sources.ReplayControl` (``source.control``: pause, speed, seek). ``duration_s``: wall time for UDP,
-    flight time for a simulation. Errors name the source and what to do.
+    :class:`~telemetry_tools.sources.ReplayControl` (``source.control``: pause, speed,
+    seek). ``duration_s``: wall time for UDP, flight time for a simulation. Errors name
+    the source and what to do.
     """
     from .errors import ConfigError, TransportError
 
@@ -487,7 +488,9 @@ class RerunSink:
                 raise TransportError(f"--rerun serve: {host}:{port} is not free ({exc}); "
                                      f"give another port with serve:PORT") from None
 
-        def die_with_parent():  # Linux: the proxy ends when the monitor does, even killed
+        # Linux: the proxy ends when the thread that started it does (the monitor's main
+        # thread in `lco monitor`), even when the process is killed
+        def die_with_parent():
             try:
                 import ctypes
 

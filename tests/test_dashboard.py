@@ -23,24 +23,25 @@ from telemetry_tools.sources import SimulatorSource  # noqa: E402
 from telemetry_tools.zero_crossing import Guidance  # noqa: E402
 
 
-def test_minmax_decimation_never_loses_a_peak_or_a_gap():
+def test_minmax_bins_never_lose_a_peak_or_a_gap():
     rng = np.random.default_rng(15)
     t = np.arange(200_000) * 500_000
     y = 0.01 * rng.standard_normal(len(t))
     y[123_457] = 5.0      # one spike
     y[50_000] = -4.0
     y[150_000:150_010] = np.nan  # a gap
-    td, yd = fg.minmax_decimate(t, y, 1000)
-    assert len(yd) <= 1000 + 500  # min, max and at most one gap point per bin
+    bin_ns = fg.bin_width_ns(100.0, 1000)  # the 100 s record on a 1000-point chart
+    td, yd = fg.minmax_bins(t, y, bin_ns)
+    assert len(yd) <= 1000 + 1  # min and max per bin, one more for the gap
     assert np.nanmax(yd) == 5.0 and np.nanmin(yd) == -4.0
-    assert np.isnan(yd).sum() >= 1 and np.all(np.diff(td) > 0)
+    assert np.isnan(yd).sum() == 1 and np.all(np.diff(td) > 0)
     # each bin's extremes are those of the raw samples in it
-    k = -(-len(y) // 500)
+    k = bin_ns // 500_000  # samples per bin
     for b in (0, 123, 400):
         seg = y[b * k:(b + 1) * k]
-        sel = (td >= t[b * k]) & (td < t[min((b + 1) * k, len(t) - 1)])
+        sel = (td >= t[b * k]) & (td < t[b * k] + bin_ns)
         assert np.nanmax(yd[sel]) == np.nanmax(seg) and np.nanmin(yd[sel]) == np.nanmin(seg)
-    short_t, short_y = fg.minmax_decimate(t[:500], y[:500], 1000)
+    short_t, short_y = fg.minmax_bins(t[:500], y[:500], 500_000)  # a sample per bin: all kept
     assert np.array_equal(short_y, y[:500])
 
 

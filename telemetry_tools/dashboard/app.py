@@ -150,12 +150,11 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                                                               "fontSize": "12px"}),
         dcc.Interval(id="tick", interval=update_ms),
         dcc.Interval(id="tick-slow", interval=slow_ms),
-        # what this browser last applied: a response it dropped (a newer tick overtook it)
-        # is drawn again at the next tick instead of being skipped as already sent
+        # what this browser holds (see _update): each update sends only what it lacks
         dcc.Store(id="seen", data={}),
         # new min/max bins for the strip charts, applied in the browser (_STREAM_JS)
         dcc.Store(id="stream"), dcc.Store(id="stream-done"),
-        dcc.Store(id="seen-slow", data=[-1, None, 0]),
+        dcc.Store(id="seen-slow", data=[-1, None]),
         # one request in flight per part: a tick while the last one is out is skipped, so
         # no response is ever overtaken (and dropped) by a newer one
         dcc.Store(id="go", data=0), dcc.Store(id="busy", data=False),
@@ -201,7 +200,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
             link = fg.link_view(state.latest_status, time.monotonic())
             return ([dash.no_update] * (len(FAST_CHARTS) + 5)
                     + [link, dash.no_update, r_text, dash.no_update, False])
-        have = dict(seen.get("charts") or {}) if seen.get("w") == window_s else None
+        have = dict(seen.get("charts") or {})  # a window change redraws (it is in the sig)
         if have and applied and applied.get("n") == seen.get("n"):
             for cid in applied.get("failed", ()):
                 have.pop(cid, None)  # the browser could not apply it: redraw that chart
@@ -238,7 +237,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         chans = panel_channels(state.channels(), registry_of())
         options = [[{"label": c, "value": c} for c in chans[_PANEL[cid]]] for cid in FAST_CHARTS]
         return (cached("slow", version, window_s, render_slow)
-                + [[version, window_s, 0], False] + options)
+                + [[version, window_s], False] + options)
 
     for tick, go, busy in (("tick", "go", "busy"), ("tick-slow", "go-slow", "busy-slow")):
         app.clientside_callback(

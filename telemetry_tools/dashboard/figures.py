@@ -1,8 +1,8 @@
 """Pure figure and panel builders of the dashboard: data in, plotly figures or small view
 records out; no Dash, no state, testable without a browser.
 
-Strip charts are decimated by min/max per bin (:func:`minmax_decimate`), so no peak is lost
-on screen whatever the zoom: an LCO's envelope and a single spike both survive.
+Strip charts are decimated by min/max on bins fixed in time (:func:`minmax_bins`), so no
+peak is lost on screen whatever the zoom: an LCO's envelope and a single spike both survive.
 """
 
 from __future__ import annotations
@@ -13,44 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-__all__ = ["minmax_decimate", "minmax_bins", "bin_width_ns", "strip_chart", "GuidanceView", "guidance_view", "AlarmView",
-           "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
+__all__ = ["minmax_bins", "bin_width_ns", "strip_chart", "GuidanceView", "guidance_view",
+           "AlarmView", "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
            "link_view", "MAX_POINTS"]
 
 #: Points per trace sent to the browser: a min/max pair per pixel column of a 1000-px chart
 #: (software-rendered SVG in a headless browser keeps 4 Hz with this, not with 2000).
 MAX_POINTS = 1000
-
-
-def minmax_decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
-    """At most about ``max_points`` points keeping each bin's minimum and maximum, in time
-    order.
-
-    NaN samples (gaps) survive as a NaN point per bin so the line breaks there. Returns
-    ``(t, y)``.
-    """
-    t = np.asarray(t)
-    y = np.asarray(y, dtype=float)
-    n = len(y)
-    if n <= max_points:
-        return t, y
-    n_bins = max(1, max_points // 2)
-    k = -(-n // n_bins)  # samples per bin
-    n_bins = -(-n // k)
-    pad = n_bins * k - n
-    Y = np.concatenate([y, np.full(pad, np.nan)]).reshape(n_bins, k)
-    nan = np.isnan(Y)
-    if pad:
-        nan[-1, k - pad:] = False  # padding is not a gap
-    valid = ~np.isnan(Y)
-    has = valid.any(axis=1)
-    i_min = np.argmin(np.where(valid, Y, np.inf), axis=1)
-    i_max = np.argmax(np.where(valid, Y, -np.inf), axis=1)
-    i_nan = np.where(nan.any(axis=1), np.argmax(nan, axis=1), -1)
-    base = np.arange(n_bins) * k
-    idx = np.concatenate([(base + i_min)[has], (base + i_max)[has], (base + i_nan)[i_nan >= 0]])
-    idx = np.unique(idx[idx < n])
-    return t[idx], y[idx]
 
 
 def bin_width_ns(window_s: float, max_points: int = MAX_POINTS) -> int:
@@ -121,7 +90,8 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
     marks : iterable of Mark
         Operator's test-point marks, as labelled vertical lines.
     max_points : int or None
-        Points per trace after :func:`minmax_decimate`; None: the traces come decimated.
+        Points per trace for the window, as :func:`minmax_bins` pairs (a gap adds one);
+        None: the traces come decimated.
     """
     traces = list(traces)
     data, shapes, notes = [], [], []
@@ -132,7 +102,8 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
         if x0 is not None and len(t_ns):
             keep = t_ns >= (x0 * 1e9)
             t_ns, y = t_ns[keep], y[keep]
-        td, yd = (t_ns, y) if max_points is None else minmax_decimate(t_ns, y, max_points)
+        td, yd = (t_ns, y) if max_points is None else minmax_bins(
+            t_ns, y, bin_width_ns(window_s, max_points))
         data.append({"type": "scatter", "mode": "lines", "name": name, "line": {"width": 1},
                      "x": np.round(np.asarray(td) / 1e9, 4), "y": yd, "connectgaps": False})
     if band is not None:
