@@ -1,24 +1,39 @@
 # Two entry points for a fresh machine (see README): `make demo` and `make test`.
-# Both create the virtual environment in .venv on first use (or when pyproject.toml changes).
+# Both create the virtual environment in .venv on first use (or when pyproject.toml changes):
+# the demo installs what the demo needs (the toolkit and its dashboard), the tests add the
+# test tools and the Rerun SDK. Either compiles and caches the numba kernels during set-up,
+# so that no run waits for them later.
 VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
+PIP    := $(PY) -m pip install --quiet --disable-pip-version-check
+DEMO   := $(VENV)/.installed-demo
+DEV    := $(VENV)/.installed-dev
 
 .PHONY: demo test bench setup browser
 
-setup: $(STAMP)
+setup: $(DEV)
 
-$(STAMP): pyproject.toml
+$(VENV)/bin/python:
+	@echo "== setting up $(VENV) (first run only) =="
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev]"
-	touch $(STAMP)
 
-demo: $(STAMP)
+$(DEMO): pyproject.toml | $(VENV)/bin/python
+	@echo "== installing the toolkit and its dashboard (first run: about 1 minute, 700 MB) =="
+	$(PIP) -e ".[dashboard]"
+	$(VENV)/bin/lco warmup
+	touch $@
+
+$(DEV): pyproject.toml | $(VENV)/bin/python
+	@echo "== installing the toolkit with the test tools and Rerun (first run: about 2 minutes, 1.5 GB) =="
+	$(PIP) -e ".[dev]"
+	$(VENV)/bin/lco warmup
+	touch $@ $(DEMO)
+
+demo: $(DEMO)
 	$(VENV)/bin/lco demo
 
-test: $(STAMP) browser
+test: $(DEV) browser
 	$(PY) -m pytest -q
 
 # The dashboard's browser test uses Debian's chromium and chromedriver (never a browser a
@@ -30,8 +45,8 @@ browser:
 	  else echo "note: chromium/chromedriver not installed and apt-get not usable: the browser test will skip"; fi; \
 	fi
 
-bench: $(STAMP)
-	$(PY) -m pip install --quiet -e ".[bench]"
+bench: $(DEV)
+	$(PIP) -e ".[bench]"
 	$(PY) benchmarks/bench_mcap.py
 	$(PY) benchmarks/bench_udp.py
 	$(PY) benchmarks/bench_simulator.py

@@ -44,7 +44,17 @@ def _cmd_recover(args) -> int:
     return 0
 
 
+def _progress(st, t_ns) -> None:
+    print(f"  ... t = {t_ns / 1e9:.1f} s of data: {st.packets} datagrams "
+          f"({st.bytes_sent / 1e6:.2f} MB) sent, lag {st.max_lag_s * 1e3:.0f} ms at most",
+          flush=True)
+
+
 def _cmd_send(args) -> int:
+    import threading
+
+    from ._signals import graceful_stop
+    from .monitor import send_all
     from .sources import RecordingSource
     from .udp import UdpSender, parse_udp_url
 
@@ -53,13 +63,19 @@ def _cmd_send(args) -> int:
     if not src.integrity.complete:
         print(f"warning: {args.file}: {src.integrity.reason}; sending what is readable",
               file=sys.stderr)
+    stop = threading.Event()
+    print(f"sending {args.file} to udp://{host}:{port} at "
+          f"{'full speed' if not args.speed else f'{args.speed:g}x real time'}", flush=True)
     with UdpSender(host, port, registry=src.registry,
-                   speed=None if args.speed == 0 else args.speed) as tx:
+                   speed=None if args.speed == 0 else args.speed) as tx, \
+            graceful_stop(stop.set, "stopping the sender"):
         # every group announced before data: a monitor then knows every channel at once
         tx.announce({g: (info.rate_hz, info.channel_names) for g, info in src.groups.items()})
-        st = tx.send(src)
+        send_all(tx, src, stop=stop, progress=_progress)
+        st = tx.stats
     print(f"sent {st.blocks} blocks in {st.packets} datagrams ({st.bytes_sent / 1e6:.2f} MB) "
-          f"to udp://{host}:{port}, max lag behind schedule {st.max_lag_s * 1e3:.1f} ms")
+          f"to udp://{host}:{port}, max lag behind schedule {st.max_lag_s * 1e3:.1f} ms"
+          + (" (stopped)" if stop.is_set() else ""))
     if st.narrowed_blocks:
         print(f"note: {st.narrowed_blocks} float64 blocks were sent as float32 (the packet "
               "format carries float32)", file=sys.stderr)
@@ -67,13 +83,20 @@ def _cmd_send(args) -> int:
 
 
 def _cmd_receive(args) -> int:
+    import threading
+
+    from ._signals import graceful_stop
     from .transfer import receive_to_recording
 
     host, port = _listen_address(args.listen)
-    report = receive_to_recording(host, port, args.output, duration_s=args.duration,
-                                  idle_timeout_s=args.idle_timeout, flight_id=args.flight_id,
-                                  announce=lambda addr: print(f"listening on udp://{addr[0]}:"
-                                                              f"{addr[1]}", flush=True))
+    stop = threading.Event()
+    with graceful_stop(stop.set, "closing the recording"):
+        report = receive_to_recording(host, port, args.output, duration_s=args.duration,
+                                      idle_timeout_s=args.idle_timeout,
+                                      flight_id=args.flight_id, stop=stop,
+                                      announce=lambda addr: print(
+                                          f"listening on udp://{addr[0]}:{addr[1]}",
+                                          flush=True))
     print(report)
     return 0
 
@@ -168,23 +191,32 @@ def _cmd_rerun(args) -> int:
 
 
 def _cmd_stream(args) -> int:
+    import threading
+
+    from ._signals import graceful_stop
     from .monitor import stream_scenario
     from .udp import parse_udp_url
 
     host, port = parse_udp_url(args.to)
     print(f"streaming {args.scenario} to udp://{host}:{port} at "
           f"{'full speed' if not args.speed else f'{args.speed:g}x real time'}", flush=True)
-    st = stream_scenario(args.scenario, host, port, speed=args.speed or None,
-                         duration_s=args.duration, max_gap_wait_s=args.max_gap_wait)
+    stop = threading.Event()
+    with graceful_stop(stop.set, "stopping the stream"):
+        st = stream_scenario(args.scenario, host, port, speed=args.speed or None,
+                             duration_s=args.duration, max_gap_wait_s=args.max_gap_wait,
+                             stop=stop, progress=_progress)
     print(f"sent {st.blocks} blocks in {st.packets} datagrams ({st.bytes_sent / 1e6:.2f} MB), "
-          f"max lag behind schedule {st.max_lag_s * 1e3:.1f} ms")
+          f"max lag behind schedule {st.max_lag_s * 1e3:.1f} ms"
+          + (" (stopped)" if stop.is_set() else ""))
     return 0
 
 
 def _cmd_monitor(args) -> int:
     import datetime
+    import threading
 
-    from .monitor import Monitor, RerunSink, open_source
+    from ._signals import graceful_stop
+    from .monitor import ConsolePulse, Monitor, RerunSink, open_source
     from .pipeline import load_pipeline_config
     from .transfer import LinkRecorder
 
@@ -192,9 +224,10 @@ def _cmd_monitor(args) -> int:
     host, _, port = args.dashboard.rpartition(":")
     if not args.headless and not port.isdigit():
         raise LcoError(f"--dashboard {args.dashboard!r}: write HOST:PORT, e.g. 127.0.0.1:8050")
+    stop = threading.Event()
     src = open_source(args.source, speed=args.speed, duration_s=args.duration,
-                      idle_timeout_s=args.idle_timeout)
-    sinks = []
+                      idle_timeout_s=args.idle_timeout, stop=stop, idle_from_start=True)
+    sinks = [ConsolePulse(30.0)] if args.headless else []
     # the dashboard first, Rerun next, the recording last: a start-up error (a port in
     # use) leaves no half-written recording and no Rerun proxy behind
     if not args.headless:
@@ -233,8 +266,30 @@ def _cmd_monitor(args) -> int:
     for s in sinks:
         if hasattr(s, "on_operator"):
             s.on_operator = mon.inject  # marks and acknowledgements go to the recording
-    report = mon.run()
+
+    def wind_down():  # Ctrl-C or SIGTERM: the source ends, the recording is closed
+        stop.set()
+        control = getattr(src, "control", None)
+        if control is not None:
+            control.stop()
+
+    with graceful_stop(wind_down, "closing the recording"):
+        report = mon.run(stop)
     print(report)
+    return 0
+
+
+def _cmd_warmup(args) -> int:
+    from ._warmup import uncached_kernels, warm_up
+
+    todo = uncached_kernels()
+    if not todo and not args.force:
+        print("numba kernels: all cached already (lco warmup --force compiles them again)")
+        return 0
+    print(f"compiling {len(todo) or 'all'} numba kernels once, in {args.processes} "
+          f"processes (about 30 s on 2 cores; later runs load them from the cache) ...",
+          flush=True)
+    print(warm_up(args.processes))
     return 0
 
 
@@ -333,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (wall "
                    "time for udp:, flight time for sim:)")
     s.add_argument("--idle-timeout", type=float, metavar="S",
-                   help="udp: stop S seconds after the last datagram")
+                   help="udp: stop S seconds after the last datagram (or after the start "
+                   "when none comes)")
     s.add_argument("--rerun", metavar="MODE", help="save:FILE.rrd, spawn or serve[:PORT] "
                    "(Rerun's gRPC proxy on 127.0.0.1, default port 9876)")
     s.add_argument("--dashboard", default="127.0.0.1:8050", metavar="[HOST:]PORT",
@@ -354,6 +410,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wait at most S s (wall) through a gap in the data, such as the "
                    "recorder being off between ground run and flight (default: all of it)")
     s.set_defaults(func=_cmd_stream)
+
+    s = sub.add_parser("warmup", help="compile and cache the numba kernels now (a first "
+                       "run otherwise waits for them)")
+    s.add_argument("--processes", type=int, default=2, help="parts compiled at once")
+    s.add_argument("--force", action="store_true", help="compile even when cached")
+    s.set_defaults(func=_cmd_warmup)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

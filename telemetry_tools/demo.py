@@ -106,11 +106,19 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
 
     ``duration_s``: wall time to run (default: the whole flight); ``speed``: multiple of
     real time. With the dashboard, it stays up after the flight until Ctrl-C when
-    ``keep_serving``. Returns 0.
+    ``keep_serving``. Ctrl-C or SIGTERM at any time closes the recording and prints the
+    summary. Returns 0.
     """
+    from ._signals import graceful_stop
+    from ._warmup import uncached_kernels, warm_up
     from .monitor import Monitor, open_source, stream_scenario
     from .transfer import LinkRecorder
 
+    todo = uncached_kernels()
+    if todo:  # `make demo` compiles them during set-up; a pip install has not yet
+        print(f"first run: compiling {len(todo)} numba kernels once (about 30 s on 2 cores; "
+              f"`lco warmup` does it ahead) ...", flush=True)
+        print(f"  {warm_up()}", flush=True)
     out_dir = Path(out_dir or tempfile.mkdtemp(prefix="lco-demo-"))
     out = out_dir / "demo_flight.mcap"
     # the stream ends when the sender is done (a flight's own data gaps, 20 s between the
@@ -121,6 +129,7 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
     rec = LinkRecorder(out, receiver=src.receiver)
     sinks = []
     if not headless:
+        print("starting the dashboard ...", flush=True)
         from .dashboard import build_app, serve_dashboard
         from .live_state import LiveState
 
@@ -130,7 +139,8 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
         _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry),
                                  host=h or "127.0.0.1", port=int(p))
         print(f"dashboard: {url}  (open it in a browser)", flush=True)
-    stop = threading.Event()
+    stop = threading.Event()    # the sender
+    ended = threading.Event()   # the operator's Ctrl-C or SIGTERM
 
     def send():
         try:
@@ -141,32 +151,39 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
             time.sleep(0.5)  # the last datagrams on loopback
             done.set()
 
+    def wind_down():
+        ended.set()
+        stop.set()
+        done.set()
+
     sender = threading.Thread(target=send, daemon=True)
     print(f"streaming scenario {scenario} at {speed:g}x real time to udp://{host}:{port}; "
-          f"recording to {out}", flush=True)
+          f"recording to {out}\n  the ground run (5 s, the gauges' zero), then the recorder "
+          f"is off until take-off ({DEMO_GAP_WAIT_S:g} s here for 20 s of flight time), then "
+          f"the wind-up turns: ZERO LOAD near 40 s, the LCO alarm near 48 s of flight time",
+          flush=True)
 
     def show(e):
         if e.kind.value in _SHOWN:
             print(f"  t = {e.t_ns / 1e9:7.2f} s  {e.kind.value:<16} {e.message}", flush=True)
 
-    sender.start()
-    try:
-        mon = Monitor(src, recorder=rec, sinks=sinks, on_event=show)
-        for s in sinks:
-            s.on_operator = mon.inject  # marks and acknowledgements go to the recording
-        report = mon.run()
-    finally:
-        stop.set()
-        src.receiver.close()
-    onsets = [e for e in report.events if e.kind.value == "lco_onset"]
-    crossings = [e for e in report.events if e.kind.value == "zero_crossing"]
-    print(f"\n{report}\n\ndetections: {len(crossings)} zero crossing(s), {len(onsets)} LCO "
-          f"onset(s){' (KNOCK IT OFF)' if onsets else ''}\nrecording: {out}", flush=True)
-    if sinks and keep_serving:
-        print("the dashboard stays up: Ctrl-C to stop", flush=True)
+    with graceful_stop(wind_down, "closing the recording"):
+        sender.start()
         try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+            mon = Monitor(src, recorder=rec, sinks=sinks, on_event=show)
+            for s in sinks:
+                s.on_operator = mon.inject  # marks and acknowledgements go to the recording
+            report = mon.run()
+        finally:
+            stop.set()
+            src.receiver.close()
+        onsets = [e for e in report.events if e.kind.value == "lco_onset"]
+        crossings = [e for e in report.events if e.kind.value == "zero_crossing"]
+        print(f"\n{report}\n\ndetections: {len(crossings)} zero crossing(s), {len(onsets)} "
+              f"LCO onset(s){' (KNOCK IT OFF)' if onsets else ''}\nrecording: {out}",
+              flush=True)
+        if sinks and keep_serving and not ended.is_set():
+            print("the dashboard stays up: Ctrl-C to stop", flush=True)
+            while not ended.wait(0.5):
+                pass
     return 0

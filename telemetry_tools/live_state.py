@@ -40,6 +40,10 @@ class MonitorStatus:
     #: ground clocks are not synchronised, so the delay is known above its floor only.
     delay_s: float = 0.0
     delay_p95_s: float = 0.0
+    #: Why the recording stopped (None while it works) and the samples not recorded since.
+    recording_error: str | None = None
+    unrecorded_samples: int = 0
+    ended: bool = False  # the source has ended (the monitor's last status)
 
 
 @dataclass(frozen=True)

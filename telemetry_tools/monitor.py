@@ -25,7 +25,7 @@ from .events import Event, EventKind, Severity
 from .pipeline import Pipeline, PipelineConfig
 
 __all__ = ["Sink", "QueuedSink", "Monitor", "MonitorReport", "LIVE_HOLD_S", "open_source",
-           "stream_scenario", "RerunSink"]
+           "stream_scenario", "send_all", "RerunSink", "ConsolePulse"]
 
 #: How long a live event waits for another telemetry group's values. Longer than the slow
 #: group's packets (0.1 s from ``SimulatorSource``, up to 1 s from a real encoder), so that
@@ -152,6 +152,9 @@ class MonitorReport:
     detector_errors: int = 0
     wall_s: float = 0.0
     link: object | None = None  # LinkStats of a UDP source
+    #: The recorder's one line (what was recorded and, when it failed, what was not).
+    recording_summary: str | None = None
+    monitor_errors: int = 0     # blocks the monitor itself failed on (each an event)
 
     def __str__(self) -> str:
         kinds: dict[str, int] = {}
@@ -160,7 +163,9 @@ class MonitorReport:
         lines = [f"monitored {self.n_blocks} blocks ({self.n_samples} samples) in "
                  f"{self.wall_s:.1f} s; {len(self.events)} events "
                  f"({', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))})"]
-        if self.recording:
+        if self.recording_summary:
+            lines.append(f"recording: {self.recording_summary}")
+        elif self.recording:
             lines.append(f"recording: {self.recording} ({self.n_recorded_samples} samples)")
         for name, (b, e) in self.sink_drops.items():
             lines.append(f"sink {name}: dropped {b} blocks, {e} events")
@@ -168,6 +173,8 @@ class MonitorReport:
             lines.append(f"sink {name}: stopped on error: {msg}")
         if self.detector_errors:
             lines.append(f"detector errors: {self.detector_errors} (see the events)")
+        if self.monitor_errors:
+            lines.append(f"monitor errors: {self.monitor_errors} block(s) (see the events)")
         if self.link is not None:
             lines.append(f"link: {self.link}")
         return "\n".join(lines)
@@ -207,12 +214,17 @@ class Monitor:
         self._last_end: dict[str, int] = {}
         self.status_every_s = 0.05  # wall time between status snapshots to the sinks
         self.delay_window = 2000    # blocks per group behind the link-delay figures
+        #: A gap in a group's data time longer than this restarts its delay floor (ns).
+        self.delay_restart_gap_ns = 500_000_000
+        self._last_arrival = 0.0
         self._delays: dict[str, deque] = {}
         self.pipeline: Pipeline | None = None
         self.events: list[Event] = []
         self.n_blocks = 0
         self.n_samples = 0
         self.detector_errors = 0
+        self.monitor_errors = 0
+        self._recording_failure_told = False
         if recorder is not None and hasattr(source, "on_gap"):
             source.on_gap = self._on_gap
             source.on_late = recorder.late
@@ -228,6 +240,19 @@ class Monitor:
         ev = gap.to_event()
         self.recorder.gap(gap)
         self._publish([ev], record=False)
+
+    def _check_recording(self, t_ns: int) -> None:
+        """Say once, loudly, that the recording failed: detection and alarms go on."""
+        rec = self.recorder
+        err = getattr(rec, "error", None)
+        if err is None or self._recording_failure_told:
+            return
+        self._recording_failure_told = True
+        t = getattr(rec, "error_t_ns", None)
+        self._publish([Event(EventKind.LINK, int(t if t is not None else t_ns), "recorder",
+                             Severity.WARNING, (), f"RECORDING FAILED ({err}): detection and "
+                             f"alarms go on; samples from here are not recorded (counted)")],
+                      record=False)
 
     def inject(self, event: Event) -> bool:
         """An event from another thread (the operator's test-point marks and alarm
@@ -284,7 +309,7 @@ class Monitor:
                           f"{block.group!r} ({type(exc).__name__}: {exc}); block recorded, "
                           f"detection goes on")]
 
-    def status(self, arrival_wall_s: float = 0.0):
+    def status(self, arrival_wall_s: float = 0.0, ended: bool = False):
         """The monitor's state now (see :class:`~telemetry_tools.live_state.MonitorStatus`)."""
         from .live_state import MonitorStatus
 
@@ -298,9 +323,37 @@ class Monitor:
             excess = np.asarray(d) - min(d)
             delay = max(delay, float(excess[-1]))
             p95 = max(p95, float(np.percentile(excess, 95)))
+        rec = self.recorder
         return MonitorStatus(t or 0, guidance, modal, getattr(self.source, "stats", None),
                              self.n_blocks, self.n_samples, self.sink_drops, arrival_wall_s,
-                             delay, p95)
+                             delay, p95, getattr(rec, "error", None),
+                             getattr(rec, "n_unrecorded_samples", 0), ended)
+
+    def _ingest(self, block: Block, arrival: float) -> None:
+        """One block: recorded, detected, handed to the sinks."""
+        self._last_arrival = arrival
+        delays = self._delays.setdefault(block.group, deque(maxlen=self.delay_window))
+        last = self._last_end.get(block.group)
+        if last is not None and block.t0_ns > last + self.delay_restart_gap_ns:
+            # a gap in the data (the sender paused, or skipped a stretch): arrival minus
+            # data time has another offset from here; the delay is measured on data that
+            # was sent, not across the pause
+            delays.clear()
+        delays.append(arrival - block.end_ns / 1e9)
+        if self.recorder is not None:
+            self.recorder.record(block)
+            self._check_recording(block.t0_ns)
+        self.n_blocks += 1
+        self.n_samples += block.n_samples
+        if last is not None and block.t0_ns < last - 1:
+            self._restart_detectors(block.t0_ns, f"time went back in group "
+                                    f"{block.group!r} ({last / 1e9:.3f} s -> "
+                                    f"{block.t0_ns / 1e9:.3f} s: a sender restart)")
+        self._last_end[block.group] = block.end_ns
+        events = self._detect(block)
+        for s in self.sinks:
+            s.put_blocks([block])
+        self._publish(events)
 
     def run(self, stop: threading.Event | None = None) -> MonitorReport:
         """Ingest until the source ends (or ``stop`` is set); close every sink."""
@@ -309,22 +362,15 @@ class Monitor:
         try:
             for block in self.source:
                 arrival = time.monotonic()
-                self._delays.setdefault(block.group, deque(maxlen=self.delay_window)).append(
-                    arrival - block.end_ns / 1e9)
-                if self.recorder is not None:
-                    self.recorder.record(block)
-                self.n_blocks += 1
-                self.n_samples += block.n_samples
-                last = self._last_end.get(block.group)
-                if last is not None and block.t0_ns < last - 1:
-                    self._restart_detectors(block.t0_ns, f"time went back in group "
-                                            f"{block.group!r} ({last / 1e9:.3f} s -> "
-                                            f"{block.t0_ns / 1e9:.3f} s: a sender restart)")
-                self._last_end[block.group] = block.end_ns
-                events = self._detect(block)
-                for s in self.sinks:
-                    s.put_blocks([block])
-                self._publish(events)
+                try:
+                    self._ingest(block, arrival)
+                except Exception as exc:  # the monitor never dies on input: say it, go on
+                    self.monitor_errors += 1
+                    self._publish([Event(
+                        EventKind.LINK, block.t0_ns, "monitor", Severity.CAUTION,
+                        block.channels[:1], f"the monitor failed on a block of group "
+                        f"{block.group!r} ({type(exc).__name__}: {exc}); it goes on")],
+                        record=False)
                 if arrival - last_status >= self.status_every_s:
                     last_status = arrival
                     st = self.status(arrival)
@@ -334,7 +380,7 @@ class Monitor:
                     break
             if self.pipeline is not None:
                 self._publish(self.pipeline.finish())
-            st = self.status(time.monotonic())
+            st = self.status(self._last_arrival, ended=True)
             for s in self.sinks:
                 s.put_status(st)
         finally:
@@ -344,16 +390,18 @@ class Monitor:
                     s.close()
                 if self.recorder is not None:
                     self.recorder.close()
+        rec = self.recorder
         return MonitorReport(
-            self.recorder.output if self.recorder is not None else None, self.n_blocks,
-            self.n_samples, self.recorder.n_samples if self.recorder is not None else 0,
+            rec.output if rec is not None else None, self.n_blocks,
+            self.n_samples, rec.n_samples if rec is not None else 0,
             tuple(self.events), self.sink_drops,
             {s.name: f"{type(s.error).__name__}: {s.error}" for s in self.sinks if s.error},
-            self.detector_errors, time.perf_counter() - t0, getattr(self.source, "stats", None))
+            self.detector_errors, time.perf_counter() - t0, getattr(self.source, "stats", None),
+            rec.summary() if hasattr(rec, "summary") else None, self.monitor_errors)
 
 
 def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | None = None,
-                idle_timeout_s: float | None = None, stop=None):
+                idle_timeout_s: float | None = None, stop=None, idle_from_start: bool = False):
     """A block source from ``udp://HOST:PORT``, ``sim:SCENARIO`` or ``replay:FLIGHT.mcap``.
 
     ``speed`` paces simulated and replayed data (multiple of real time; None or 0: as fast
@@ -374,7 +422,8 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
             rx = UdpReceiver(port, host)
         except TransportError as exc:  # its message names the address and what to do
             raise TransportError(f"--source {spec}: {exc}") from None
-        return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, stop=stop)
+        return UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, stop=stop,
+                         idle_from_start=idle_from_start)
     if spec.startswith("sim:"):
         from simulator import load_scenario
 
@@ -393,11 +442,13 @@ def open_source(spec: str, *, speed: float | None = 1.0, duration_s: float | Non
 
 def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0,
                     duration_s: float | None = None, stop: threading.Event | None = None,
-                    max_gap_wait_s: float | None = None):
+                    max_gap_wait_s: float | None = None, progress=None,
+                    progress_every_s: float = 10.0):
     """Fly ``scenario`` (a name or a Scenario) and send it as UDP telemetry, paced at
     ``speed`` times real time (None: as fast as possible). Every group's layout is
     announced before data; ``max_gap_wait_s`` caps the wall wait through a gap in the data
-    (see :class:`~telemetry_tools.udp.UdpSender`). Returns the sender's statistics."""
+    (see :class:`~telemetry_tools.udp.UdpSender`). ``progress(stats, t_ns)`` is called
+    every ``progress_every_s`` of wall time. Returns the sender's statistics."""
     from simulator import load_scenario
 
     from .sources import SimulatorSource
@@ -408,11 +459,60 @@ def stream_scenario(scenario, host: str, port: int, *, speed: float | None = 1.0
     with UdpSender(host, port, registry=src.registry, speed=speed,
                    max_gap_wait_s=max_gap_wait_s) as tx:
         tx.announce(src.groups)
-        for b in src:
-            if stop is not None and stop.is_set():
-                break
-            tx.send_block(b)
+        send_all(tx, src, stop=stop, progress=progress, progress_every_s=progress_every_s)
         return tx.stats
+
+
+def send_all(tx, blocks, *, stop: threading.Event | None = None, progress=None,
+             progress_every_s: float = 10.0) -> None:
+    """Send ``blocks`` with the sender ``tx`` until they end or ``stop`` is set, calling
+    ``progress(tx.stats, t_ns)`` every ``progress_every_s`` of wall time."""
+    last = time.monotonic()
+    for b in blocks:
+        if stop is not None and stop.is_set():
+            break
+        tx.send_block(b)
+        if progress is not None and time.monotonic() - last >= progress_every_s:
+            last = time.monotonic()
+            progress(tx.stats, b.end_ns)
+
+
+class ConsolePulse:
+    """A sink that prints one status line every ``every_s`` of wall time (a headless
+    monitor otherwise prints only events: a quiet flight must still show it is alive)."""
+
+    name = "console"
+
+    def __init__(self, every_s: float = 30.0, out=None):
+        import sys
+
+        self.every_s = float(every_s)
+        self._out = out or sys.stdout
+        self._last = time.monotonic()
+
+    def blocks(self, blocks) -> None:
+        pass
+
+    def events(self, events) -> None:
+        pass
+
+    def status(self, status) -> None:
+        now = time.monotonic()
+        if now - self._last < self.every_s:
+            return
+        self._last = now
+        link = status.link
+        text = (f"  ... t = {status.t_ns / 1e9:.1f} s of data, {status.n_blocks} blocks, "
+                f"{status.n_samples} samples")
+        if link is not None:
+            text += f"; link: {link.delivered} delivered, {link.lost} lost, " \
+                    f"{link.held_apart} held apart"
+        if status.recording_error:
+            text += f"; RECORDING FAILED ({status.recording_error})"
+        print(text, file=self._out, flush=True)
+
+    def close(self) -> None:
+        pass
 
 
 class RerunSink:

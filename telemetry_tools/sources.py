@@ -235,8 +235,9 @@ class UdpSource:
     """Live blocks from a :class:`~telemetry_tools.udp.UdpReceiver`.
 
     Iteration ends after ``duration_s`` of wall time, once ``idle_timeout_s`` passes with
-    no datagram after data has started, or when ``stop`` (a ``threading.Event``) is set,
-    whichever comes first (all optional); what the receiver holds is delivered first.
+    no datagram after data has started (or, with ``idle_from_start``, also from the start
+    when nothing ever comes), or when ``stop`` (a ``threading.Event``) is set, whichever
+    comes first (all optional); what the receiver holds is delivered first.
     Gaps and late packets are kept on the source (:attr:`gaps`, :attr:`late`) and are
     also passed to ``on_gap`` / ``on_late`` callbacks if given.
     """
@@ -245,8 +246,10 @@ class UdpSource:
                  idle_timeout_s: float | None = None, poll_s: float = 0.02,
                  on_gap: Callable[[DataGap], None] | None = None,
                  on_late: Callable[[Block], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic, stop=None):
+                 clock: Callable[[], float] = time.monotonic, stop=None,
+                 idle_from_start: bool = False):
         self.receiver = receiver
+        self._idle_from_start = idle_from_start
         self._duration_s = duration_s
         self._idle_s = idle_timeout_s
         self._poll_s = poll_s
@@ -259,10 +262,15 @@ class UdpSource:
 
     @property
     def registry(self) -> ChannelRegistry:
-        """Channels announced so far by the sender's layout packets."""
+        """Channels of the groups the link trusts so far (announced before data, or whose
+        data has been confirmed; see ``PacketAssembler.stream_layouts``). A channel named
+        again with another unit or quantity by another group keeps its first meaning."""
         reg = ChannelRegistry()
-        for lay in self.receiver.assembler.layouts.values():
+        for _, lay in sorted(self.receiver.assembler.stream_layouts.items()):
             for spec in lay.channels:
+                old = reg.get(spec.name) if spec.name in reg else None
+                if old is not None and (old.unit, old.quantity) != (spec.unit, spec.quantity):
+                    continue
                 reg.register(ChannelSpec(spec.name, spec.unit, spec.quantity, lay.rate_hz,
                                          spec.description))
         return reg
@@ -273,7 +281,7 @@ class UdpSource:
 
     def __iter__(self) -> Iterator[Block]:
         start = self._clock()
-        last_rx = None
+        last_rx = start if self._idle_from_start else None
         n_rx = 0
         while True:
             now = self._clock()

@@ -221,9 +221,7 @@ def write_table(path: str | os.PathLike, df: pd.DataFrame) -> None:
                 wide = df.astype({c: np.float64 for c in df.columns if df[c].dtype == np.float32})
                 wide.to_csv(f, header=False, index=True, na_rep="NaN", lineterminator="\n")
         else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
+            pa, pq = _pyarrow(path)
             fields = [pa.field("t_ns", pa.int64(), metadata={"unit": "ns"})]
             arrays = [pa.array(df.index.to_numpy(np.int64))]
             for c in df.columns:
@@ -365,9 +363,20 @@ def _parse_column(path: Path, name: str, col: pd.Series, n_header: int) -> np.nd
 # -- Parquet -----------------------------------------------------------------------------
 
 
+def _pyarrow(path):
+    """pyarrow and its Parquet module, or a clear error (an optional dependency: the demo
+    and the monitor do without its 170 MB)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise TableFormatError(str(path), "Parquet needs pyarrow: pip install "
+                               "'lco-toolkit[parquet]' (or use CSV)") from None
+    return pa, pq
+
+
 def _read_parquet(path: Path, time_column: str | None):
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    pa, pq = _pyarrow(path)
 
     try:
         table = pq.read_table(path)

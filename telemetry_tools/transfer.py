@@ -8,7 +8,7 @@ from typing import Callable
 
 from .blocks import Block
 from .channels import ChannelRegistry
-from .errors import NonMonotonicTimeError
+from .errors import NonMonotonicTimeError, ValidationError
 from .events import Event, EventKind, Severity
 from .mcap_io import McapRecorder
 from .metadata import FlightMetadata
@@ -48,6 +48,12 @@ class LinkRecorder:
     a link event, data gaps as events. Channels are registered from the receiver's layouts
     (UDP) or from ``registry``.
 
+    A recording that fails (a full disk, a file gone) never raises into the live loop:
+    writing stops, :attr:`error` says why, and what could not be written is counted
+    (:attr:`n_unrecorded_samples`, :attr:`n_unrecorded_events`), so that detection and
+    alarms go on and the loss is shown. A block the file cannot take (a channel the
+    registry does not know) is counted and skipped; recording goes on.
+
     Parameters
     ----------
     output : path-like
@@ -70,25 +76,51 @@ class LinkRecorder:
                                  else ChannelRegistry(), metadata=metadata, coalesce_s=coalesce_s)
         self._segment: dict[str, int] = {}
         self.n_blocks = self.n_samples = self.n_late = self.n_events = 0
+        #: Why the recording stopped (None while it works), and when (data time).
+        self.error: str | None = None
+        self.error_t_ns: int | None = None
+        self.n_unrecorded_blocks = self.n_unrecorded_samples = self.n_unrecorded_events = 0
+        #: Blocks skipped because the file could not take them (the recording goes on).
+        self.n_rejected_blocks = 0
+        self.last_rejection: str | None = None
+
+    def _fail(self, exc: BaseException, t_ns: int | None) -> None:
+        if self.error is None:
+            self.error = f"{type(exc).__name__}: {exc}"
+            self.error_t_ns = t_ns
 
     def _ensure_registered(self, block: Block) -> None:
-        if block.channels[0] in self._rec.registry or self._rx is None:
+        if all(c in self._rec.registry for c in block.channels) or self._rx is None:
             return
+        reg = self._rec.registry
         for lay in self._rx.assembler.layouts.values():
             if lay.group == _SEGMENT_RE.sub("", block.group):
                 for spec in lay.channels:
-                    self._rec.registry.register(spec)
+                    if spec.name not in reg:  # a name taken with another meaning stays so
+                        reg.register(spec)
 
-    def record(self, block: Block) -> None:
+    def _unrecorded(self, block: Block) -> None:
+        self.n_unrecorded_blocks += 1
+        self.n_unrecorded_samples += block.n_samples
+
+    def record(self, block: Block) -> bool:
         """Write in order; a stream whose time jumps back (a restarted sender) goes on in a
-        new group ``<group>__restartN`` and is announced by a link event."""
-        self._ensure_registered(block)
+        new group ``<group>__restartN`` and is announced by a link event. Returns whether
+        the block was written (see the class docstring for what happens when not)."""
+        if self.error is not None:
+            self._unrecorded(block)
+            return False
         k = self._segment.get(block.group, 0)
         target = block if k == 0 else Block(f"{block.group}{RESTART_SUFFIX}{k}", block.seq,
                                             block.t0_ns, block.rate_hz, block.channels,
                                             block.data)
         try:
+            self._ensure_registered(block)
             self._rec.write_block(target)
+        except OSError as exc:  # disk full, file gone (RecordingError is an OSError)
+            self._fail(exc, block.t0_ns)
+            self._unrecorded(block)
+            return False
         except NonMonotonicTimeError as exc:
             self._segment[block.group] = k + 1
             self.event(Event(EventKind.LINK, block.t0_ns, "recorder", Severity.CAUTION,
@@ -96,47 +128,97 @@ class LinkRecorder:
                              f"(a sender restart or a replay seek: {exc}); recording "
                              f"continues in "
                              f"{block.group}{RESTART_SUFFIX}{k + 1}"))
-            self.record(block)  # counted there
-            return
+            return self.record(block)  # counted there
+        except (ValidationError, KeyError) as exc:  # this block only: the file goes on
+            self.n_rejected_blocks += 1
+            self.last_rejection = f"group {block.group!r} seq {block.seq}: {exc}"
+            self._unrecorded(block)
+            return False
         self.n_blocks += 1
         self.n_samples += block.n_samples
+        return True
 
     def late(self, block: Block) -> None:
+        if self.error is not None:
+            self._unrecorded(block)
+            return
         late = Block(block.group + LATE_SUFFIX, block.seq, block.t0_ns, block.rate_hz,
                      block.channels, block.data)
-        self._ensure_registered(late)
-        self._rec.write_block(late, check_order=False)
+        try:
+            self._ensure_registered(late)
+            self._rec.write_block(late, check_order=False)
+        except OSError as exc:
+            self._fail(exc, block.t0_ns)
+            self._unrecorded(block)
+            return
+        except (ValidationError, KeyError) as exc:
+            self.n_rejected_blocks += 1
+            self.last_rejection = f"group {late.group!r} seq {block.seq}: {exc}"
+            self._unrecorded(block)
+            return
         self.n_late += 1
 
     def gap(self, gap: DataGap) -> None:
         self.event(gap.to_event())
 
     def event(self, event: Event) -> None:
-        self._rec.write_event(event)
+        if self.error is not None:
+            self.n_unrecorded_events += 1
+            return
+        try:
+            self._rec.write_event(event)
+        except OSError as exc:
+            self._fail(exc, event.t_ns)
+            self.n_unrecorded_events += 1
+            return
         self.n_events += 1
 
     def tick(self) -> None:
         """Flush what has waited a second (call when no data arrives)."""
-        self._rec.tick()
+        if self.error is None:
+            try:
+                self._rec.tick()
+            except OSError as exc:
+                self._fail(exc, None)
 
     def close(self) -> None:
-        self._rec.close()
+        """Close the file (its index and footer); a failure is kept in :attr:`error`."""
+        try:
+            self._rec.close()
+        except OSError as exc:
+            self._fail(exc, None)
+
+    def summary(self) -> str:
+        """One line: what was recorded, and what was not."""
+        text = f"{self.output} ({self.n_samples} samples"
+        if self.n_late:
+            text += f", {self.n_late} late block(s)"
+        text += ")"
+        if self.error is not None:
+            t = "" if self.error_t_ns is None else f" at t = {self.error_t_ns / 1e9:.1f} s"
+            text += (f"; RECORDING FAILED{t}: {self.error}; {self.n_unrecorded_samples} "
+                     f"samples and {self.n_unrecorded_events} events not recorded")
+        elif self.n_rejected_blocks:
+            text += (f"; {self.n_rejected_blocks} block(s) not recorded "
+                     f"({self.n_unrecorded_samples} samples; last: {self.last_rejection})")
+        return text
 
 
 def receive_to_recording(host: str, port: int, output: str, *, duration_s: float | None = None,
                          idle_timeout_s: float | None = None, flight_id: str | None = None,
                          announce: Callable[[tuple[str, int]], None] | None = None,
-                         **receiver_options) -> ReceiveReport:
+                         stop=None, **receiver_options) -> ReceiveReport:
     """Listen on ``host:port`` and record every accepted sample and every gap.
 
     Stops after ``duration_s``, after ``idle_timeout_s`` without datagrams (once data has
-    started), or on Ctrl-C; the recording is closed cleanly in every case.
+    started), when ``stop`` (a ``threading.Event``) is set, or on Ctrl-C; the recording is
+    closed cleanly in every case.
     """
     rx = UdpReceiver(port, host, **receiver_options)
     meta = FlightMetadata(flight_id or "udp", source=f"udp://{host}:{rx.address[1]}")
     rec = LinkRecorder(output, metadata=meta, receiver=rx)
     src = UdpSource(rx, duration_s=duration_s, idle_timeout_s=idle_timeout_s, on_gap=rec.gap,
-                    on_late=rec.late)
+                    on_late=rec.late, stop=stop)
     if announce:
         announce(rx.address)
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import socket
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable, Sequence
 from urllib.parse import urlparse
@@ -23,6 +24,7 @@ from .channels import ChannelRegistry, default_registry
 from .errors import PacketError, TransportError, ValidationError
 from .events import Event, EventKind, Quantity, Severity
 from .packets import (
+    MAX_VALUES,
     DataPacket,
     GroupLayout,
     LayoutPacket,
@@ -67,6 +69,10 @@ class LinkStats:
 
     ``lost`` counts sequence numbers declared missing that have not arrived since; a
     missing packet that arrives after being declared lost moves from ``lost`` to ``late``.
+    ``implausible`` counts data packets whose sequence number or time fits no stream (a
+    jump that no following packet confirmed): they are held apart and never delivered.
+    ``layout_conflicts`` counts layout packets that contradict a group's layout and were
+    not adopted; ``layout_changes`` those adopted (the group goes on under a new name).
     """
 
     received: int = 0
@@ -82,17 +88,27 @@ class LinkStats:
     oversize: int = 0
     unknown_group: int = 0
     restarts: int = 0
+    implausible: int = 0
+    layout_conflicts: int = 0
+    layout_changes: int = 0
 
     @property
     def rejected(self) -> int:
         """Datagrams that could not be decoded."""
         return self.corrupt + self.malformed + self.foreign + self.oversize
 
+    @property
+    def held_apart(self) -> int:
+        """Data packets decoded but never delivered: implausible, or of an unknown group."""
+        return self.implausible + self.unknown_group
+
     def __str__(self) -> str:
         return (f"received {self.received} datagrams, delivered {self.delivered}, "
                 f"lost {self.lost}, late {self.late}, duplicated {self.duplicated}, "
                 f"corrupt {self.corrupt}, malformed {self.malformed}, foreign {self.foreign}, "
-                f"oversize {self.oversize}, unknown group {self.unknown_group}")
+                f"oversize {self.oversize}, unknown group {self.unknown_group}, "
+                f"implausible {self.implausible}, restarts {self.restarts}, layout conflicts "
+                f"{self.layout_conflicts}, layout changes {self.layout_changes}")
 
 
 @dataclass(frozen=True)
@@ -111,9 +127,9 @@ class DataGap:
 
     def to_event(self) -> Event:
         """The gap as a ``data_gap`` event."""
-        t0 = self.t_end_ns if self.t_start_ns is None else self.t_start_ns
+        t0 = self.t_end_ns if self.t_start_ns is None else min(self.t_start_ns, self.t_end_ns)
         dur = (self.t_end_ns - t0) / 1e9
-        return Event(EventKind.DATA_GAP, t0, "udp", Severity.CAUTION, (), 
+        return Event(EventKind.DATA_GAP, t0, "udp", Severity.CAUTION, (),
                      f"group {self.group}: {self.n_packets} packet(s) lost from seq "
                      f"{self.first_seq}", t_end_ns=self.t_end_ns,
                      values=(Quantity("packets_lost", self.n_packets, "1"),
@@ -134,23 +150,26 @@ class ReceiveResult:
 
 
 class _LostRanges:
-    """Sequence numbers declared lost, kept as at most ``max_ranges`` half-open ranges so a
-    huge jump costs no memory."""
+    """Sequence numbers declared lost, with the data times they must lie in, kept as at
+    most ``max_ranges`` half-open ranges so a huge jump costs no memory."""
 
     def __init__(self, max_ranges: int = 1024):
-        self._ranges: list[list[int]] = []
+        self._ranges: list[list[int]] = []  # [first, end, t_lo_ns, t_hi_ns]
         self._max = max_ranges
 
-    def add(self, start: int, end: int) -> None:
+    def add(self, start: int, end: int, t_lo_ns: int, t_hi_ns: int) -> None:
         if end > start:
-            self._ranges.append([start, end])
+            self._ranges.append([start, end, t_lo_ns, t_hi_ns])
             if len(self._ranges) > self._max:
                 self._ranges.pop(0)
 
-    def take(self, seq: int) -> bool:
-        """Remove ``seq`` if it was declared lost; True if it was."""
-        for i, (a, b) in enumerate(self._ranges):
+    def take(self, seq: int, t0_ns: int, end_ns: int, tol_ns: int) -> bool:
+        """Remove ``seq`` if it was declared lost and its samples lie in the hole's time
+        span; True if it was."""
+        for i, (a, b, lo, hi) in enumerate(self._ranges):
             if a <= seq < b:
+                if t0_ns < lo - tol_ns or end_ns > hi + tol_ns:
+                    return False  # the right number at the wrong time: not that packet
                 if b - a == 1:
                     self._ranges.pop(i)
                 elif seq == a:
@@ -158,8 +177,8 @@ class _LostRanges:
                 elif seq == b - 1:
                     self._ranges[i][1] = b - 1
                 else:
-                    self._ranges[i] = [a, seq]
-                    self._ranges.insert(i + 1, [seq + 1, b])
+                    self._ranges[i] = [a, seq, lo, hi]
+                    self._ranges.insert(i + 1, [seq + 1, b, lo, hi])
                 return True
         return False
 
@@ -167,20 +186,61 @@ class _LostRanges:
         self._ranges.clear()
 
 
+def _end_ns(pkt: DataPacket) -> int:
+    return pkt.t0_ns + int(round(pkt.samples.shape[0] * 1e9 / pkt.rate_hz))
+
+
 @dataclass
 class _GroupState:
-    layout: GroupLayout
-    next_seq: int | None = None
-    pending: dict = field(default_factory=dict)  # seq -> (DataPacket, arrival time)
+    layout: GroupLayout          # as delivered (the name may carry a __layoutN suffix)
+    wire: GroupLayout            # as announced on the wire
+    trusted: bool                # given in advance or announced before any delivery
+    next_seq: int | None = None  # None: the stream has not started
+    last_end_ns: int = 0         # end of the last delivered packet (the trajectory)
+    pending: dict = field(default_factory=dict)  # seq -> (DataPacket, wall, arrival no)
     lost: _LostRanges = field(default_factory=_LostRanges)
-    recent: dict = field(default_factory=dict)  # seq -> CRC of recently delivered datagrams
-    candidates: list = field(default_factory=list)  # (DataPacket, arrival) below next_seq
-    seq_offset: int = 0  # keeps block seq increasing across sender restarts
-    last_end_ns: int | None = None
+    recent: dict = field(default_factory=dict)   # seq -> CRC of recently delivered datagrams
+    cands: dict = field(default_factory=dict)    # seq -> [(DataPacket, wall, no)]: fit no stream
+    n_cands: int = 0
+    mismatched: deque = field(default_factory=deque)  # (pkt, wall, no) of another layout's shape
+    layout_cands: dict = field(default_factory=dict)  # GroupLayout -> [announcements, first no]
+    seq_offset: int = 0          # keeps block seq increasing across restarts
+    last_fit_no: int = -1        # arrival number of the last packet that fit the stream
+    first_wall: float | None = None  # arrival of the first candidate of a stream not started
+    prestart: tuple | None = None  # (first seq, start seq, start t0): numbers before a start
+    announced_no: int = -1       # arrival number of the last announcement of ``wire``
+    data_no: int = -1            # ... of the last data packet of ``wire``'s shape
+    renames: int = 1
+    started: bool = False        # has delivered a packet
+    dmax_ns: int | None = None   # longest packet delivered (its duration)
+
+    @property
+    def period_ns(self) -> float:
+        return 1e9 / self.layout.rate_hz
+
+    @property
+    def tol_ns(self) -> int:
+        return int(0.5e9 / self.layout.rate_hz) + 1
+
+    @property
+    def max_dur_ns(self) -> float:
+        return (MAX_VALUES // len(self.layout.channels)) * 1e9 / self.layout.rate_hz
 
 
 class PacketAssembler:
     """Datagrams in, ordered blocks and counted anomalies out.
+
+    A packet is evidence, not authority: a valid CRC says the datagram is intact, not that
+    its sequence number and time belong to the stream. Each group follows one trajectory
+    (the next sequence number and the end time of the last delivered packet); a packet
+    that fits it (its number within ``ahead_packets``, its time where that number puts it)
+    is delivered in sequence order. A packet that does not fit is held apart, and becomes
+    the stream only when it is confirmed: by ``confirm_run`` packets consecutive in number
+    and contiguous in time going forward (a burst of loss, or a pause of the sender), or
+    ``restart_run`` going back (a restarted sender), and only if the old trajectory has
+    fallen silent since. A stream starts the same way. What is never confirmed is counted
+    as ``implausible`` (or as a duplicate when it repeats old data) and never delivered, so
+    a stray or hostile datagram cannot move the stream the detectors see.
 
     Parameters
     ----------
@@ -190,46 +250,77 @@ class PacketAssembler:
         A missing sequence number is declared lost when more than this many later packets
         of its group are waiting.
     window_s : float
-        ... or when the oldest waiting packet has waited this long.
+        ... or when the oldest waiting packet has waited this long; a new stream waits
+        this long for reordered first packets.
     history_packets : int
         Delivered packets remembered (sequence number and CRC) to tell a duplicate (the
-        same datagram again) from a restarted sender (new data under old numbers).
+        same datagram again) from new data under an old number.
     restart_run : int
-        Consecutive sequence numbers below the expected one, not copies of delivered
-        packets, that confirm a sender restart.
-    max_orphans : int
-        Data packets held per unknown group id while its layout has not arrived.
+        Packets consecutive in number and time that confirm a stream going back (a sender
+        restart).
+    confirm_run : int
+        ... that confirm a stream start or a jump forward.
+    ahead_packets : int, optional
+        Largest jump forward in sequence number taken without confirmation (default
+        ``max(4 * window_packets, 256)``).
+    hold_s : float, optional
+        How long a packet that fits no stream is held waiting for confirmation (wall
+        seconds; default ``max(4 * window_s, 2)``: longer than a slow group's interval).
+    max_held_packets : int
+        One bound on every packet held apart (of unknown groups, unconfirmed, of another
+        layout) across all groups; the oldest beyond it is dropped and counted.
+    max_groups : int
+        Group ids learnt from layout packets at most; further layouts are conflicts.
 
     Notes
     -----
-    A packet below the expected sequence number is *late* if its number was declared
-    lost, a *duplicate* if it repeats a remembered datagram exactly or if it
-    is a stray old copy, and starts a new stream once ``restart_run`` consecutive such
-    packets arrive (a sender restart).
+    A layout packet that contradicts a known group's layout is adopted only when it has
+    been announced twice and the old layout has not been announced since (a sender that
+    restarted with other channels), or when data of its shape arrives while the old
+    layout's data has stopped. The group then goes on as a new group
+    (``<group>__layout2``...), so a recorder never sees one group change its channels.
     """
 
     def __init__(self, layouts: Sequence[GroupLayout] = (), *, window_packets: int = 64,
                  window_s: float = 0.1, history_packets: int = 4096, restart_run: int = 3,
-                 max_orphans: int = 4096):
+                 confirm_run: int = 2, ahead_packets: int | None = None,
+                 hold_s: float | None = None, max_held_packets: int = 4096,
+                 max_groups: int = 256):
         if window_packets < 1 or not window_s > 0:
             raise ValidationError(f"window_packets={window_packets} must be >= 1 and "
                                   f"window_s={window_s} > 0")
-        if restart_run < 2 or history_packets < window_packets:
-            raise ValidationError(f"restart_run={restart_run} must be >= 2 and "
-                                  f"history_packets={history_packets} >= window_packets")
+        if restart_run < 2 or confirm_run < 2 or history_packets < window_packets:
+            raise ValidationError(f"restart_run={restart_run} and confirm_run={confirm_run} "
+                                  f"must be >= 2 and history_packets={history_packets} >= "
+                                  f"window_packets")
+        if max_held_packets < 1 or max_groups < 1:
+            raise ValidationError(f"max_held_packets={max_held_packets} and max_groups="
+                                  f"{max_groups} must be >= 1")
         self._window_packets = int(window_packets)
         self._window_s = float(window_s)
         self._history = int(history_packets)
         self._restart_run = int(restart_run)
-        self._max_orphans = int(max_orphans)
+        self._confirm_run = int(confirm_run)
+        self._ahead = int(ahead_packets if ahead_packets is not None
+                          else max(4 * window_packets, 256))
+        self._hold_s = float(hold_s if hold_s is not None else max(4 * window_s, 2.0))
+        self._max_held = int(max_held_packets)
+        self._max_groups = int(max_groups)
         self._groups: dict[int, _GroupState] = {}
-        self._orphans: dict[int, list] = {}
+        self._orphans: dict[int, deque] = {}
+        self._held = 0               # packets held apart (orphans, candidates, mismatched)
+        # (arrival no, group id, kind, seq), oldest first: packets of unknown groups are
+        # dropped first at the bound, then the other packets held apart
+        self._orphan_fifo: deque = deque()
+        self._held_fifo: deque = deque()
+        self._n = 0                  # arrival number of the latest datagram
+        self._delivered_any = False
         self._counts = {f: 0 for f in LinkStats.__dataclass_fields__}
         self._out_blocks: list[Block] = []
         self._out_late: list[Block] = []
         self._out_gaps: list[DataGap] = []
         for lay in layouts:
-            self._set_layout(lay)
+            self._groups[lay.group_id] = _GroupState(lay, lay, trusted=True)
 
     @property
     def stats(self) -> LinkStats:
@@ -237,15 +328,28 @@ class PacketAssembler:
         return LinkStats(**self._counts)
 
     @property
+    def held(self) -> int:
+        """Packets held apart now (bounded by ``max_held_packets``)."""
+        return self._held
+
+    @property
     def layouts(self) -> dict[int, GroupLayout]:
-        """Known layouts by group id."""
+        """Known layouts by group id (as delivered)."""
         return {gid: st.layout for gid, st in self._groups.items()}
+
+    @property
+    def stream_layouts(self) -> dict[int, GroupLayout]:
+        """Layouts of the groups that can be trusted: given in advance, announced before
+        the first delivery, or whose stream has started (a layout that arrives alone in
+        mid-stream is not a channel until its data is confirmed)."""
+        return {gid: st.layout for gid, st in self._groups.items() if st.trusted or st.started}
 
     def feed(self, datagram: bytes, now: float) -> None:
         """Process one datagram that arrived at wall time ``now`` (seconds)."""
         c = self._counts
         c["received"] += 1
         c["bytes_received"] += len(datagram)
+        self._n += 1
         try:
             pkt = decode_packet(datagram)
         except PacketError as exc:
@@ -253,36 +357,49 @@ class PacketAssembler:
             return
         if isinstance(pkt, LayoutPacket):
             c["layouts"] += 1
-            self._set_layout(pkt.layout)
-            for orphan, t_arr in self._orphans.pop(pkt.layout.group_id, []):
-                self._push(self._groups[pkt.layout.group_id], orphan, t_arr)
-            self._release_all(now)
+            self._on_layout(pkt.layout, now)
             return
         st = self._groups.get(pkt.group_id)
         if st is None:
-            held = self._orphans.setdefault(pkt.group_id, [])
-            held.append((pkt, now))
-            if len(held) > self._max_orphans:
-                held.pop(0)
-                c["unknown_group"] += 1
+            self._orphans.setdefault(pkt.group_id, deque()).append((pkt, now, self._n))
+            self._hold(pkt.group_id, "o", 0)
             return
-        self._push(st, pkt, now)
+        self._push(st, pkt, now, self._n)
         self._release(st, now)
 
     def expire(self, now: float) -> None:
         """Declare overdue packets lost; call regularly even when nothing arrives."""
-        self._release_all(now)
+        for st in list(self._groups.values()):
+            self._release(st, now)
 
     def flush(self) -> None:
         """End of stream: release everything waiting, declaring holes lost, and count
-        packets of groups whose layout never came."""
-        for st in self._groups.values():
-            self._release(st, float("inf"))
-            self._counts["duplicated"] += len(st.candidates)
-            st.candidates.clear()
+        what was held apart."""
+        c = self._counts
+        for st in list(self._groups.values()):
+            if st.next_seq is None and st.cands:
+                # nothing contradicts a stream that never got its confirmation: start it
+                first = min(st.cands)
+                p = st.cands[first][0][0]
+                self._anchor(st, first, p.t0_ns)
+            self._release(st, float("inf"), expire=False, final=True)
+            for seq, lst in st.cands.items():
+                for p, _, _ in lst:
+                    self._count_unconfirmed(st, p)
+            self._held -= st.n_cands
+            st.cands.clear()
+            st.n_cands = 0
+            c["malformed"] += len(st.mismatched)
+            self._held -= len(st.mismatched)
+            st.mismatched.clear()
+            c["layout_conflicts"] += sum(n for n, _ in st.layout_cands.values())
+            st.layout_cands.clear()
         for held in self._orphans.values():
-            self._counts["unknown_group"] += len(held)
+            c["unknown_group"] += len(held)
+            self._held -= len(held)
         self._orphans.clear()
+        self._held_fifo.clear()
+        self._orphan_fifo.clear()
 
     def drain(self) -> ReceiveResult:
         """Everything produced since the last drain."""
@@ -290,86 +407,404 @@ class PacketAssembler:
         self._out_blocks, self._out_late, self._out_gaps = [], [], []
         return res
 
-    # -- internals ----------------------------------------------------------------------
+    # -- layouts ------------------------------------------------------------------------
 
-    def _set_layout(self, layout: GroupLayout) -> None:
+    def _on_layout(self, layout: GroupLayout, now: float) -> None:
+        c = self._counts
         st = self._groups.get(layout.group_id)
         if st is None:
-            self._groups[layout.group_id] = _GroupState(layout)
-        elif st.layout != layout:
-            st.layout = layout
+            if len(self._groups) >= self._max_groups:
+                c["layout_conflicts"] += 1
+                return
+            st = self._groups[layout.group_id] = _GroupState(
+                layout, layout, trusted=not self._delivered_any, announced_no=self._n)
+            held = self._orphans.pop(layout.group_id, ())
+            self._held -= len(held)
+            for p, wall, no in held:
+                self._push(st, p, wall, no)
+            if held:
+                st.first_wall = now  # reordered first packets get their window from here
+            self._release(st, now)
+            return
+        if layout == st.wire:
+            st.announced_no = self._n
+            for n, _ in st.layout_cands.values():
+                c["layout_conflicts"] += n  # the old layout still speaks: not a change
+            st.layout_cands.clear()
+            return
+        cand = st.layout_cands.setdefault(layout, [0, self._n])
+        cand[0] += 1
+        if cand[0] >= 2 and self._stale(st, cand[1]):
+            self._adopt(st, layout, now)
 
-    def _push(self, st: _GroupState, pkt: DataPacket, now: float) -> None:
+    def _stale(self, st: _GroupState, since_no: int) -> bool:
+        """The group's current layout has not spoken since arrival ``since_no``."""
+        if st.announced_no >= 0:
+            return st.announced_no < since_no and st.data_no < since_no
+        return st.data_no < since_no
+
+    def _adopt(self, st: _GroupState, layout: GroupLayout, now: float) -> None:
         c = self._counts
+        c["layout_changes"] += 1
+        n_used, _ = st.layout_cands.pop(layout)
+        c["layout_conflicts"] += sum(n for n, _ in st.layout_cands.values())
+        st.layout_cands.clear()
+        self._release(st, float("inf"), expire=False)  # the old stream ends here
+        for lst in st.cands.values():
+            for p, _, _ in lst:
+                self._count_unconfirmed(st, p)
+        self._held -= st.n_cands + len(st.mismatched)
+        held = list(st.mismatched)
+        st.renames += 1
+        names = {s.layout.group for s in self._groups.values()}
+        name = layout.group if layout.group not in names else \
+            f"{layout.group}__layout{st.renames}"
+        new = _GroupState(GroupLayout(layout.group_id, name, layout.rate_hz, layout.channels),
+                          layout, trusted=st.trusted or st.started, announced_no=self._n,
+                          renames=st.renames)
+        self._groups[layout.group_id] = new
+        for p, wall, no in held:
+            self._push(new, p, wall, no)
+        self._release(new, now)
+
+    # -- data ---------------------------------------------------------------------------
+
+    def _push(self, st: _GroupState, pkt: DataPacket, now: float, no: int) -> None:
+        c = self._counts
+        lay = st.layout
+        if pkt.samples.shape[1] != len(lay.channels) or \
+                abs(pkt.rate_hz - lay.rate_hz) > 1e-9 * lay.rate_hz:
+            # another layout's data: evidence for a layout change, else malformed
+            for cand, (_, first) in st.layout_cands.items():
+                if len(cand.channels) == pkt.samples.shape[1] and \
+                        abs(cand.rate_hz - pkt.rate_hz) <= 1e-9 * cand.rate_hz:
+                    st.mismatched.append((pkt, now, no))
+                    self._hold(lay.group_id, "m", 0)
+                    if self._stale(st, first):
+                        self._adopt(st, cand, now)
+                    return
+            c["malformed"] += 1
+            return
+        st.data_no = no
         seq = pkt.seq
-        if st.next_seq is not None and seq < st.next_seq:
-            if st.lost.take(seq):
+        if st.next_seq is None:
+            self._add_candidate(st, pkt, now, no)
+            return
+        if seq < st.next_seq:
+            pre = st.prestart
+            if st.lost.take(seq, pkt.t0_ns, _end_ns(pkt), st.tol_ns):
                 c["lost"] -= 1
+                c["late"] += 1
+                st.last_fit_no = max(st.last_fit_no, no)
+                self._emit(st, pkt, late=True)
+            elif pre is not None and pre[0] <= seq < pre[1] and seq not in st.recent and \
+                    _end_ns(pkt) <= pre[2] - (pre[1] - seq - 1) * st.period_ns + st.tol_ns:
+                # reordered beyond the window before the stream started: late, as it would
+                # be in mid-stream (kept apart, not taken for a copy)
+                st.recent[seq] = pkt.crc32
                 c["late"] += 1
                 self._emit(st, pkt, late=True)
             elif st.recent.get(seq) == pkt.crc32:
                 c["duplicated"] += 1  # the same datagram again
             else:
-                self._restart_candidate(st, pkt, now)
+                self._add_candidate(st, pkt, now, no)
             return
-        held = st.pending.get(seq)
-        if held is not None:
+        k = seq - st.next_seq
+        if k > self._ahead or not self._fits(st, pkt, k):
+            self._add_candidate(st, pkt, now, no)
+            return
+        lst = st.pending.setdefault(seq, [])
+        if any(p.crc32 == pkt.crc32 for p, _, _ in lst):
             c["duplicated"] += 1
             return
-        st.pending[seq] = (pkt, now)
+        if len(lst) >= 4:  # a crowd under one number: held apart, within the one bound
+            self._add_candidate(st, pkt, now, no)
+            return
+        # another packet under a number already waiting is kept beside it: the one that
+        # is contiguous in time with the stream is delivered, the other held apart
+        lst.append((pkt, now, no))
 
-    def _restart_candidate(self, st: _GroupState, pkt: DataPacket, now: float) -> None:
-        st.candidates.append((pkt, now))
-        seqs = {p.seq for p, _ in st.candidates}
-        if all(pkt.seq - i in seqs for i in range(self._restart_run)):
-            # A restarted sender: finish the old stream, start the new one.
-            cands, st.candidates = st.candidates, []
-            self._release(st, float("inf"))
-            self._counts["restarts"] += 1
-            first = pkt.seq - self._restart_run + 1
-            base = max(st.recent) if st.recent else 0
-            st.seq_offset += base + 1 - first
-            st.next_seq = None
+    def _fits(self, st: _GroupState, pkt: DataPacket, k: int) -> bool:
+        """Packet ``k`` numbers after the next expected one lies where the ``k`` packets
+        between put it: each at least one sample long and at most as long as the longest
+        delivered so far (before any, a full datagram)."""
+        dmax = st.max_dur_ns if st.dmax_ns is None else st.dmax_ns
+        return st.last_end_ns + k * st.period_ns - st.tol_ns <= pkt.t0_ns <= \
+            st.last_end_ns + k * dmax + st.tol_ns
+
+    def _add_candidate(self, st: _GroupState, pkt: DataPacket, now: float, no: int,
+                       check: bool = True) -> None:
+        lst = st.cands.setdefault(pkt.seq, [])
+        if any(p.crc32 == pkt.crc32 for p, _, _ in lst):
+            self._counts["duplicated"] += 1
+            return
+        lst.append((pkt, now, no))
+        st.n_cands += 1
+        if st.first_wall is None:
+            st.first_wall = now
+        self._hold(st.layout.group_id, "c", pkt.seq, no)
+        if check and st.next_seq is not None and pkt.seq in st.cands:
+            chain = self._chain(st, pkt)
+            if chain is not None:
+                self._maybe_switch(st, chain, now)
+
+    def _unhold(self, st: _GroupState, entry) -> None:
+        """Take one entry out of the held-apart packets (its FIFO entry goes stale)."""
+        lst = st.cands[entry[0].seq]
+        lst.remove(entry)
+        if not lst:
+            del st.cands[entry[0].seq]
+        st.n_cands -= 1
+        self._held -= 1
+
+    def _chain(self, st: _GroupState, pkt: DataPacket):
+        """The run of held packets consecutive in number and contiguous in time through
+        ``pkt``, as a list of (pkt, wall, no); None if ``pkt`` is no longer held."""
+        tol = st.tol_ns
+        chain = [(pkt, None, None)]
+        cur = pkt
+        while True:
+            prev = next((e for e in st.cands.get(cur.seq - 1, ())
+                         if abs(_end_ns(e[0]) - cur.t0_ns) <= tol), None)
+            if prev is None:
+                break
+            chain.insert(0, prev)
+            cur = prev[0]
+        cur = pkt
+        while True:
+            nxt = next((e for e in st.cands.get(cur.seq + 1, ())
+                        if abs(e[0].t0_ns - _end_ns(cur)) <= tol), None)
+            if nxt is None:
+                break
+            chain.append(nxt)
+            cur = nxt[0]
+        me = next((e for e in st.cands.get(pkt.seq, ()) if e[0] is pkt), None)
+        if me is None:
+            return None
+        chain[[e[0] is pkt for e in chain].index(True)] = me
+        return chain
+
+    def _maybe_switch(self, st: _GroupState, chain, now: float) -> None:
+        first = chain[0][0]
+        forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - st.tol_ns
+        need = self._confirm_run if forward else self._restart_run
+        if len(chain) < need or min(no for _, _, no in chain) <= st.last_fit_no:
+            return  # not confirmed yet, or the stream it would replace is still alive
+        self._release(st, float("inf"), expire=False)  # the old trajectory ends
+        c = self._counts
+        forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - st.tol_ns
+        if forward:
+            n_lost = first.seq - st.next_seq
+            if n_lost:
+                self._out_gaps.append(DataGap(st.layout.group, st.next_seq + st.seq_offset,
+                                              n_lost, st.last_end_ns, first.t0_ns))
+                c["lost"] += n_lost
+                st.lost.add(st.next_seq, first.seq, st.last_end_ns, first.t0_ns)
+        else:
+            # a restarted sender: finish the old stream, start the new one; block
+            # sequence numbers keep increasing
+            c["restarts"] += 1
+            base = max(st.recent) if st.recent else st.next_seq - 1
+            st.seq_offset += base + 1 - first.seq
             st.lost.clear()
             st.recent.clear()
-            keep = [(p, t) for p, t in cands if p.seq >= first]
-            self._counts["duplicated"] += len(cands) - len(keep)
-            for p, t in keep:
-                st.pending[p.seq] = (p, t)
-            self._release(st, now)
-        elif len(st.candidates) > 4 * self._restart_run:
-            st.candidates.pop(0)
-            self._counts["duplicated"] += 1  # a stray old copy
+        st.last_fit_no = max(st.last_fit_no, max(no for _, _, no in chain))
+        self._anchor(st, first.seq, first.t0_ns)
 
-    def _release_all(self, now: float) -> None:
-        for st in self._groups.values():
-            self._release(st, now)
+    def _anchor(self, st: _GroupState, seq: int, t0_ns: int) -> None:
+        """Set the trajectory to expect ``seq`` at ``t0_ns`` and take every held packet
+        again (those that now fit join the stream)."""
+        st.next_seq = seq
+        st.last_end_ns = int(t0_ns)
+        held = sorted((e for lst in st.cands.values() for e in lst), key=lambda e: e[2])
+        self._held -= st.n_cands
+        st.cands = {}
+        st.n_cands = 0
+        st.first_wall = None
+        for p, wall, no in held:
+            self._push(st, p, wall, no)
 
-    def _release(self, st: _GroupState, now: float) -> None:
-        pend = st.pending
-        while pend:
-            if st.next_seq is not None and st.next_seq in pend:
-                pkt, _ = pend.pop(st.next_seq)
-                st.next_seq += 1
-                self._emit(st, pkt, late=False)
-                continue
-            overdue = (len(pend) > self._window_packets
-                       or now - min(t for _, t in pend.values()) >= self._window_s)
-            if not overdue:
+    def _start(self, st: _GroupState, now: float) -> None:
+        """A stream that has not started begins at the lowest-numbered confirmed run held,
+        once reordered first packets have had ``window_s`` to arrive."""
+        if not st.cands or st.first_wall is None:
+            return
+        if now - st.first_wall < self._window_s and st.n_cands <= self._window_packets:
+            return
+        best = None
+        for seq in sorted(st.cands):
+            for p, _, _ in st.cands[seq]:
+                chain = self._chain(st, p)
+                if chain is None or chain[0][0] is not p:
+                    continue  # only runs from their first packet
+                if len(chain) >= self._confirm_run:
+                    best = chain
+                    break
+            if best is not None:
                 break
-            first = min(pend)
-            if st.next_seq is not None:
-                n_lost = first - st.next_seq
-                self._out_gaps.append(DataGap(st.layout.group, st.next_seq + st.seq_offset,
-                                              n_lost, st.last_end_ns, pend[first][0].t0_ns))
-                self._counts["lost"] += n_lost
-                st.lost.add(st.next_seq, first)
-            st.next_seq = first
-        if st.candidates and now - st.candidates[0][1] >= 4 * self._window_s:
-            self._counts["duplicated"] += len(st.candidates)  # never became a new stream
-            st.candidates.clear()
+        if best is not None:
+            st.last_fit_no = max(st.last_fit_no, max(no for _, _, no in best))
+            first = best[0][0]
+            st.prestart = (max(0, first.seq - self._ahead), first.seq, first.t0_ns)
+            self._anchor(st, first.seq, first.t0_ns)
 
-    def _emit(self, st: _GroupState, pkt: DataPacket, late: bool) -> None:
+    def _release(self, st: _GroupState, now: float, expire: bool = True,
+                 final: bool = False) -> None:
+        """Deliver what is in order, declaring holes lost once overdue; with ``expire``,
+        also give up on held packets that waited ``hold_s`` for confirmation; ``final``:
+        the end of the stream (a packet after a hole that nothing confirms stays apart)."""
+        if st.next_seq is None:
+            self._start(st, now)
+        pend = st.pending
+        tol = st.tol_ns
+        while (pend or st.next_seq in st.cands) and st.next_seq is not None:
+            lst = pend.pop(st.next_seq, None)
+            held = st.cands.get(st.next_seq)
+            if held:  # one held apart may be the right one after all (an odd size)
+                fit = [e for e in held if abs(e[0].t0_ns - st.last_end_ns) <= tol]
+                if fit:
+                    self._unhold(st, fit[0])
+                    lst = (lst or []) + fit[:1]
+            if lst is not None:
+                tight = [e for e in lst if abs(e[0].t0_ns - st.last_end_ns) <= tol]
+                for e in lst:
+                    if not (tight and e is tight[0]):
+                        self._add_candidate(st, *e, check=False)
+                if tight:
+                    st.next_seq += 1
+                    self._emit(st, tight[0][0], late=False, no=tight[0][2])
+                continue  # else the number is now missing: overdue or not, below
+            if not pend:
+                break
+            # only packets that a neighbour confirms (contiguous in time) make a hole
+            # overdue: stray packets ahead of the stream must not end it early
+            conf: dict = {}  # seq -> its entry that the next packet confirms
+            walls = []
+            for seq, lst in pend.items():
+                nxt, prv = pend.get(seq + 1, ()), pend.get(seq - 1, ())
+                for e in lst:
+                    end = _end_ns(e[0])
+                    if any(abs(f[0].t0_ns - end) <= tol for f in nxt):
+                        conf.setdefault(seq, e)
+                        walls.append(e[1])
+                    elif any(abs(_end_ns(f[0]) - e[0].t0_ns) <= tol for f in prv):
+                        walls.append(e[1])  # the last of a confirmed run
+            first = entry = None
+            if conf and (len(walls) > self._window_packets or now - min(walls) >= self._window_s):
+                first = min(conf)
+                entry = conf[first]
+                # a packet between two holes is taken when it lies where the numbers put it
+                # between the stream and the confirmed packet after it
+                dmax = st.max_dur_ns if st.dmax_ns is None else st.dmax_ns
+                for seq in sorted(q for q in pend if q < first):
+                    k = first - seq - 1
+                    e = next((e for e in pend[seq] if k * st.period_ns - tol <= entry[0].t0_ns
+                              - _end_ns(e[0]) <= k * dmax + tol), None)
+                    if e is not None:
+                        first, entry = seq, e
+                        break
+            elif not final:
+                # a lone packet after a hole (the sender paused) goes on once it has waited
+                # hold_s with nothing delivered since it came
+                lone = [(seq, e) for seq, lst in pend.items() for e in lst
+                        if now - e[1] >= self._hold_s and e[2] > st.last_fit_no]
+                if lone:
+                    first, entry = min(lone, key=lambda x: x[0])
+            if first is None:
+                break
+            for seq in [q for q in pend if q < first]:
+                for e in pend.pop(seq):
+                    self._add_candidate(st, *e, check=False)
+            n_lost = first - st.next_seq
+            t_next = entry[0].t0_ns
+            self._out_gaps.append(DataGap(st.layout.group, st.next_seq + st.seq_offset,
+                                          n_lost, st.last_end_ns if st.started else None,
+                                          t_next))
+            self._counts["lost"] += n_lost
+            st.lost.add(st.next_seq, first, st.last_end_ns, t_next)
+            st.next_seq = first
+            st.last_end_ns = t_next  # the packet after the hole starts the trajectory anew
+        if expire:
+            self._expire_candidates(st, now)
+
+    def _expire_candidates(self, st: _GroupState, now: float) -> None:
+        if not st.cands or st.next_seq is None:
+            return
+        cutoff = now - self._hold_s
+        for seq in list(st.cands):
+            lst = st.cands[seq]
+            keep = [e for e in lst if e[1] > cutoff]
+            for p, _, _ in lst:
+                if not any(p is e[0] for e in keep):
+                    self._count_unconfirmed(st, p)
+            st.n_cands -= len(lst) - len(keep)
+            self._held -= len(lst) - len(keep)
+            if keep:
+                st.cands[seq] = keep
+            else:
+                del st.cands[seq]
+
+    def _count_unconfirmed(self, st: _GroupState, pkt: DataPacket) -> None:
+        # under an old number with old times: a stray copy of what was delivered
+        old = (st.next_seq is not None and pkt.seq < st.next_seq
+               and _end_ns(pkt) <= st.last_end_ns + st.tol_ns)
+        self._counts["duplicated" if old else "implausible"] += 1
+
+    # -- the one bound on packets held apart --------------------------------------------
+
+    def _hold(self, gid: int, kind: str, seq: int, no: int | None = None) -> None:
+        self._held += 1
+        (self._orphan_fifo if kind == "o" else self._held_fifo).append(
+            (self._n if no is None else no, gid, kind, seq))
+        while self._held > self._max_held and (self._orphan_fifo or self._held_fifo):
+            self._evict(*(self._orphan_fifo or self._held_fifo).popleft())
+        if len(self._orphan_fifo) + len(self._held_fifo) > 4 * self._max_held + 1024:
+            self._rebuild_fifo()
+
+    def _evict(self, no: int, gid: int, kind: str, seq: int) -> None:
+        c = self._counts
+        if kind == "o":
+            dq = self._orphans.get(gid)
+            if dq and dq[0][2] == no:
+                dq.popleft()
+                self._held -= 1
+                c["unknown_group"] += 1
+                if not dq:
+                    del self._orphans[gid]
+            return
+        st = self._groups.get(gid)
+        if st is None:
+            return
+        if kind == "m":
+            if st.mismatched and st.mismatched[0][2] == no:
+                st.mismatched.popleft()
+                self._held -= 1
+                c["malformed"] += 1
+            return
+        lst = st.cands.get(seq)
+        if not lst:
+            return
+        for i, (p, _, n) in enumerate(lst):
+            if n == no:
+                lst.pop(i)
+                if not lst:
+                    del st.cands[seq]
+                st.n_cands -= 1
+                self._held -= 1
+                self._count_unconfirmed(st, p)
+                return
+
+    def _rebuild_fifo(self) -> None:
+        self._orphan_fifo = deque(sorted((no, gid, "o", 0) for gid, dq in self._orphans.items()
+                                         for _, _, no in dq))
+        entries = []
+        for gid, st in self._groups.items():
+            entries += [(no, gid, "m", 0) for _, _, no in st.mismatched]
+            entries += [(no, gid, "c", seq) for seq, lst in st.cands.items()
+                        for _, _, no in lst]
+        self._held_fifo = deque(sorted(entries))
+
+    def _emit(self, st: _GroupState, pkt: DataPacket, late: bool, no: int = -1) -> None:
         try:
             block = pkt.to_block(st.layout, seq=pkt.seq + st.seq_offset)
         except (PacketError, ValidationError):
@@ -380,6 +815,11 @@ class PacketAssembler:
             return
         self._counts["delivered"] += 1
         self._out_blocks.append(block)
+        self._delivered_any = True
+        st.started = True
+        d = block.end_ns - block.t0_ns
+        st.dmax_ns = d if st.dmax_ns is None else max(st.dmax_ns, d)
+        st.last_fit_no = max(st.last_fit_no, no)
         st.last_end_ns = block.end_ns
         st.recent[pkt.seq] = pkt.crc32
         if len(st.recent) > self._history:

@@ -169,6 +169,26 @@ def test_guidance_states():
     assert away.state == "MOVING AWAY" and "time to zero -" in away.text
 
 
+def test_guidance_goes_stale_with_the_link_and_says_so():
+    """Issue 10 row 3: after the stream ended the guidance stayed "ZERO LOAD | -422 N·m
+    from zero" for 84 s beside NO DATA (and -422 is outside +-400: the hysteresis)."""
+    g = _guidance(in_band=True, hinge_moment_nm=-422.0, t_ns=int(103.4e9))
+    live = fg.guidance_view(g, age_s=0.2)
+    assert live.state == "ZERO LOAD" and "(hysteresis), band ±400" in live.text
+    stale = fg.guidance_view(g, age_s=84.0)
+    assert stale.state == "STALE" and stale.text.startswith("NO DATA for 84 s")
+    assert "last guidance, at t = 103.4 s: ZERO LOAD" in stale.text
+    assert stale.colour != live.colour
+    assert fg.guidance_view(g, age_s=0.2, ended=True).text.startswith("STREAM ENDED")
+    # through the dashboard's renderer: the monitor's status ages with the wall clock
+    state = LiveState()
+    state.blocks([Block("fast", 0, 0, 100.0, ("hinge_moment_nm",), np.zeros((100, 1)))])
+    state.status(MonitorStatus(int(1e9), guidance={"hinge_moment_nm": g}, n_blocks=1,
+                               arrival_wall_s=50.0))
+    assert render_fast(state, 10.0, None, now_s=50.5).guidance_text.startswith("ZERO LOAD")
+    assert render_fast(state, 10.0, None, now_s=60.0).guidance_text.startswith("NO DATA for")
+
+
 def _onset(t_s, f=10.5, a=4.4, inside=True):
     return Event(EventKind.LCO_ONSET, int(t_s * 1e9), "lco", Severity.WARNING,
                  ("accel_surface_tip_g",), "KNOCK IT OFF",
@@ -229,7 +249,10 @@ def test_render_shows_zero_load_the_alarm_and_every_panel(flown_state):
     rect = [s for s in hm["layout"]["shapes"] if s["type"] == "rect"][0]
     assert rect["y1"] - rect["y0"] == pytest.approx(800.0)  # +-2 % of the 20 kN·m limit
     assert "KNOCK IT OFF - LCO" in a_text and a_style.get("display") != "none"
-    assert g_text.split(" | ")[0] in ("ZERO LOAD", "APPROACHING", "MOVING AWAY", "TOO FAST")
+    # the flight is over: the guidance says so, and what it last was
+    assert g_text.startswith("STREAM ENDED | last guidance, at t = ")
+    assert g_text.split(": ", 1)[1].split(" | ")[0] in ("ZERO LOAD", "APPROACHING",
+                                                        "MOVING AWAY", "TOO FAST")
     assert "blocks" in link and g_style["background"].startswith("#")
     slow = render_slow(state, 30, src.registry)
     assert len(slow) == len(SLOW_CHARTS) + 1

@@ -368,3 +368,28 @@ def test_lco_demo_gvt_replays_the_real_sample_bit_for_bit(tmp_path):
                          text=True, timeout=120, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "bit-exact" in res.stdout and "DIFFERENT" not in res.stdout
+
+
+def test_link_delay_is_measured_on_data_that_was_sent_not_across_a_pause():
+    """Issue 10 row 4: the demo's shortened ground-to-flight gap (20 s of data time sent in
+    2 s) read "delay +1 ms over its floor (95th +18138 ms)" with nothing lost."""
+    class Paced:
+        def __iter__(self):
+            rng = np.random.default_rng(1)
+            t0 = time.monotonic()
+            for k in range(40):  # 20 ms blocks: 0.4 s, a 10 s skip, 0.4 s more
+                t_ns = k * 20_000_000 + (10_000_000_000 if k >= 20 else 0)
+                due = t0 + (k + 1) * 0.02
+                time.sleep(max(0.0, due - time.monotonic()))
+                yield Block("fast", k, t_ns, 1000.0, ("accel_pilot_seat_g",),
+                            rng.standard_normal((20, 1)))
+
+    from telemetry_tools import default_registry
+
+    src = Paced()
+    src.registry = default_registry()
+    mon = Monitor(src)
+    mon.run()
+    st = mon.status()
+    # before the fix the floor came from after the skip: every earlier block was 10 s late
+    assert st.delay_p95_s < 1.0 and st.delay_s < 1.0

@@ -155,7 +155,7 @@ def test_assembler_counts_each_impairment_exactly():
 
 def test_assembler_declares_loss_after_window_time_and_learns_layouts_late():
     pieces, dgs = packets_for(n_blocks=3)
-    asm = PacketAssembler(window_packets=1000, window_s=0.1)
+    asm = PacketAssembler(window_packets=1000, window_s=0.1, hold_s=1.0)
     # data before its layout is held, then released once the layout arrives
     asm.feed(dgs[0], 0.0)
     asm.feed(dgs[1], 0.0)
@@ -167,9 +167,21 @@ def test_assembler_declares_loss_after_window_time_and_learns_layouts_late():
     assert len(res.blocks) == 0  # still inside the first-packet window
     asm.expire(0.2)
     res = asm.drain()
-    assert [b.t0_ns for b in res.blocks] == [pieces[i].t0_ns for i in (0, 1, 3)]
+    # the hole is declared after window_s; the packet after it waits for the next one to
+    # confirm it (contiguous in time): one stray packet cannot end a hole
+    assert [b.t0_ns for b in res.blocks] == [pieces[i].t0_ns for i in (0, 1)]
+    asm.feed(dgs[4], 0.25)
+    res = asm.drain()
+    assert [b.t0_ns for b in res.blocks] == [pieces[i].t0_ns for i in (3, 4)]
     assert asm.stats.lost == 1 and res.gaps[0].first_seq == 2
     assert res.gaps[0].t_start_ns == pieces[1].end_ns and res.gaps[0].t_end_ns == pieces[3].t0_ns
+    # a lone packet after a hole (the sender paused) goes on once it has waited hold_s
+    asm.feed(dgs[6], 0.3)
+    asm.expire(1.2)
+    assert asm.drain().blocks == ()
+    asm.expire(1.31)
+    assert [b.t0_ns for b in asm.drain().blocks] == [pieces[6].t0_ns]
+    assert asm.stats.lost == 2
 
 
 def test_sender_restart_starts_a_new_stream():
@@ -214,7 +226,8 @@ def test_huge_sequence_jump_costs_no_memory():
 
     pieces, dgs = packets_for(n_blocks=1)
     asm = PacketAssembler([layout32()], window_packets=2, window_s=1e9)
-    asm.feed(dgs[0], 0.0)
+    asm.feed(dgs[0], 0.0)  # a stream starts on two packets that confirm each other
+    asm.feed(dgs[1], 0.0)
     tracemalloc.start()
     t0 = time.perf_counter()
     for k in range(1, 5):
@@ -223,10 +236,10 @@ def test_huge_sequence_jump_costs_no_memory():
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert time.perf_counter() - t0 < 1.0 and peak < 5_000_000
-    assert asm.stats.lost == 2**62  # seqs 1 .. 2**62 never arrived
+    assert asm.stats.lost == 2**62 - 1  # seqs 2 .. 2**62 never arrived
     # ... and a packet of that range arriving now is late, not a crash
     asm.feed(dgs[3], 1.0)
-    assert asm.stats.late == 1 and asm.stats.lost == 2**62 - 1
+    assert asm.stats.late == 1 and asm.stats.lost == 2**62 - 2
 
 
 def test_extreme_rates_are_malformed_not_crashes():

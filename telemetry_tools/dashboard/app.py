@@ -466,7 +466,9 @@ def render_fast(state: LiveState, window_s: float, registry,
     t_end = state.latest_ns
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
                                           round(t_end / 1e9, 4)]
-    gv = fg.guidance_view(g)
+    age = (now_s - status.arrival_wall_s) if (status is not None and now_s is not None
+                                               and status.arrival_wall_s) else None
+    gv = fg.guidance_view(g, age, ended=status is not None and status.ended)
     av = fg.alarm_view(state.alarm)
     g_style = {"fontSize": "20px", "padding": "8px", "color": "white", "background": gv.colour,
                "borderRadius": "4px", "margin": "6px 0"}

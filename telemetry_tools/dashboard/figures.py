@@ -15,7 +15,7 @@ from scipy import signal
 
 __all__ = ["minmax_bins", "bin_width_ns", "strip_chart", "GuidanceView", "guidance_view",
            "AlarmView", "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
-           "link_view", "MAX_POINTS"]
+           "link_view", "MAX_POINTS", "STALE_AFTER_S"]
 
 #: Points per trace sent to the browser: a min/max pair per pixel column of a 1000-px chart
 #: (software-rendered SVG in a headless browser keeps 4 Hz with this, not with 2000).
@@ -147,11 +147,16 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
     return {"data": data, "layout": layout}
 
 
+#: Seconds without data after which the guidance is shown as stale (a ground station
+#: must never show an old ZERO LOAD as if it were now).
+STALE_AFTER_S = 1.0
+
+
 @dataclass(frozen=True)
 class GuidanceView:
     """What the hinge-moment indicator shows the pilot's controller."""
 
-    state: str          # "ZERO LOAD", "TOO FAST", "APPROACHING", "MOVING AWAY", "NO DATA"
+    state: str  # "ZERO LOAD", "TOO FAST", "APPROACHING", "MOVING AWAY", "NO DATA", "STALE"
     distance_nm: float  # to zero, signed
     rate_nm_per_s: float
     time_to_zero_s: float
@@ -159,11 +164,19 @@ class GuidanceView:
     colour: str
 
 
-def guidance_view(g) -> GuidanceView:
-    """From a :class:`~telemetry_tools.zero_crossing.Guidance` (or None)."""
+def guidance_view(g, age_s: float | None = None, ended: bool = False) -> GuidanceView:
+    """From a :class:`~telemetry_tools.zero_crossing.Guidance` (or None). ``age_s``: wall
+    seconds since the latest data arrived; past :data:`STALE_AFTER_S` (or once the stream
+    has ``ended``) the guidance is STALE and says what it last was, and when."""
     if g is None:
         return GuidanceView("NO DATA", math.nan, math.nan, math.inf, "no hinge-moment data",
                             "#6c757d")
+    if ended or (age_s is not None and age_s > STALE_AFTER_S):
+        last = guidance_view(g)
+        why = "STREAM ENDED" if ended else f"NO DATA for {age_s:.0f} s"
+        return GuidanceView("STALE", last.distance_nm, math.nan, math.inf,
+                            f"{why} | last guidance, at t = {g.t_ns / 1e9:.1f} s: "
+                            f"{last.text}", "#495057")
     approaching = math.isfinite(g.time_to_zero_s)
     if g.in_band:
         state, colour = "ZERO LOAD", "#198754"
@@ -174,8 +187,10 @@ def guidance_view(g) -> GuidanceView:
     else:
         state, colour = "MOVING AWAY", "#6c757d"
     ttz = f"{g.time_to_zero_s:.1f} s" if approaching else "-"
-    text = (f"{state} | {g.hinge_moment_nm:+.0f} N·m from zero | rate "
-            f"{g.rate_nm_per_s:+.0f} N·m/s | time to zero {ttz}"
+    # inside the band but beyond its edge: the detector's hysteresis keeps it in
+    edge = " (hysteresis)" if g.in_band and abs(g.hinge_moment_nm) > g.band_nm else ""
+    text = (f"{state} | {g.hinge_moment_nm:+.0f} N·m from zero{edge}, band "
+            f"±{g.band_nm:.0f} | rate {g.rate_nm_per_s:+.0f} N·m/s | time to zero {ttz}"
             + ("" if g.offset_known else " | zero not measured on ground"))
     return GuidanceView(state, g.hinge_moment_nm, g.rate_nm_per_s, g.time_to_zero_s, text,
                         colour)
