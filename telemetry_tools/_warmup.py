@@ -98,11 +98,21 @@ def _flight_part() -> float:
 
     t0 = time.perf_counter()
     src = SimulatorSource(load_scenario("ht_clearance_lco"), duration_s=60.0)
-    pipe = Pipeline(src.registry, PipelineConfig(lco=None, modal=ModalTrackerConfig()))
+    modal = ModalTrackerConfig.from_dict({"modes": [{"name": "bending", "f_lo_hz": 7.0,
+                                                   "f_hi_hz": 13.5}]})
+    pipe = Pipeline(src.registry, PipelineConfig(lco=None, modal=modal))
     for b in src:
         pipe.process(Block(b.group, b.seq, b.t0_ns, b.rate_hz, b.channels,
                            b.data.astype(np.float32)))
     pipe.finish()
+    # the smooth-element load (cubic springs, LuGre friction), which scenario (b) has not:
+    # C-contiguous float64 arrays, as the simulator's assembly builds them
+    from simulator import _kernel
+
+    n, m = 4, 2
+    _kernel.smooth_at(np.zeros(n), np.zeros(m), np.zeros(1, np.int64), np.zeros((1, n)),
+                      np.zeros((1, n)), np.zeros((1, m)), np.zeros((1, m)), np.zeros((1, 6)),
+                      np.zeros(1))
     return time.perf_counter() - t0
 
 

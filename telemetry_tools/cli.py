@@ -120,7 +120,16 @@ def _cmd_simulate(args) -> int:
     out = Path(args.output)
     write_recording(out, sim, registry=sim.registry, metadata=sim.metadata)
     truth = Path(args.truth) if args.truth else out.with_suffix(".truth.json")
-    truth.write_text(sim.truth.to_json(), encoding="utf-8")
+    from ._atomic import atomic_path
+
+    try:
+        with atomic_path(truth) as tmp:  # never a partial truth record (a full disk)
+            Path(tmp).write_text(sim.truth.to_json(), encoding="utf-8")
+    except OSError as exc:
+        from .errors import RecordingError
+
+        raise RecordingError(str(truth), None, f"cannot write the truth record: "
+                             f"{exc.strerror or exc}") from None
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, {sim.flight_duration_s:.0f} s of "
           f"flight) and the truth record {truth} (kept apart: the recording does not carry "
           "its answer)")

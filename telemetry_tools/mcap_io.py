@@ -388,14 +388,20 @@ def write_recording(
         Passed to :class:`McapRecorder`.
     """
     with atomic_path(path) as tmp:
-        rec = McapRecorder(tmp, registry=registry, metadata=metadata, background_flush=False,
-                           **recorder_options)
         try:
-            rec.write_blocks(blocks)
-            for ev in events:
-                rec.write_event(ev)
-        finally:
-            rec.close()
+            rec = McapRecorder(tmp, registry=registry, metadata=metadata,
+                               background_flush=False, **recorder_options)
+            try:
+                rec.write_blocks(blocks)
+                for ev in events:
+                    rec.write_event(ev)
+            finally:
+                rec.close()
+        except RecordingError as exc:
+            raise RecordingError(str(path), exc.offset, exc.reason) from None
+        except OSError as exc:  # a full disk: nothing partial is left under ``path``
+            raise RecordingError(str(path), None, f"cannot write the recording: "
+                                 f"{exc.strerror or exc}; is the disk full?") from None
 
 
 # --------------------------------------------------------------------------------------

@@ -168,7 +168,8 @@ class MonitorReport:
         elif self.recording:
             lines.append(f"recording: {self.recording} ({self.n_recorded_samples} samples)")
         for name, (b, e) in self.sink_drops.items():
-            lines.append(f"sink {name}: dropped {b} blocks, {e} events")
+            if b or e:
+                lines.append(f"sink {name}: dropped {b} blocks, {e} events")
         for name, msg in self.sink_errors.items():
             lines.append(f"sink {name}: stopped on error: {msg}")
         if self.detector_errors:

@@ -235,34 +235,49 @@ def write_rrd(recording_path, out_path, *, detect: bool | None = None, config=No
         recording holds no events of its own (one recorded by the monitor does).
     config : PipelineConfig, optional
     """
-    from .pipeline import Pipeline
+    from ._atomic import atomic_path
+    from .errors import RecordingError
     from .sources import RecordingSource
 
     src = RecordingSource(recording_path)
     try:
-        stored = src.events
-        if detect is None:
-            detect = not stored
-        rec = rr.RecordingStream(application_id, recording_id=str(out_path))
-        rec.save(str(out_path), default_blueprint=flight_blueprint(src.registry))
-        log = RerunLogger(rec, src.registry)
-        pipe = Pipeline(src.registry, config) if detect else None
-        for b in src:
-            log.log_block(b)
-            if pipe is not None:
-                log.log_events(pipe.process(b))
-        log.flush()
-        if pipe is not None:
-            log.log_events(pipe.finish())
-            for z in pipe.zero_crossing:  # the band around the zero in use
-                log.log_zero_band(z.offset_nm or 0.0, z.config.band)
-        else:
-            log.log_events(sorted(stored, key=lambda e: e.t_ns))
-            for offset, band in band_from_events(stored).values():
-                log.log_zero_band(offset, band)
-        rec.flush()
-        rec.disconnect()
+        with atomic_path(out_path) as tmp:  # a failed write never replaces a good view
+            stored = src.events
+            if detect is None:
+                detect = not stored
+            rec = rr.RecordingStream(application_id, recording_id=str(out_path))
+            rec.save(tmp, default_blueprint=flight_blueprint(src.registry))
+            log = _log_flight(rec, src, detect, config, stored)
+            try:
+                rec.flush()
+            except RuntimeError as exc:  # the SDK's file writer failed (a full disk)
+                raise RecordingError(str(out_path), None, f"cannot write the Rerun view "
+                                     f"({exc}); is the disk full?") from None
+            finally:
+                rec.disconnect()
     finally:
         src.close()
     return RrdSummary(str(out_path), len(log.channels), log.n_samples, log.n_events,
                       "detectors" if detect else "recording")
+
+
+def _log_flight(rec, src, detect, config, stored) -> "RerunLogger":
+    """Every block, the events (detected or stored) and the zero band, logged to ``rec``."""
+    from .pipeline import Pipeline
+
+    log = RerunLogger(rec, src.registry)
+    pipe = Pipeline(src.registry, config) if detect else None
+    for b in src:
+        log.log_block(b)
+        if pipe is not None:
+            log.log_events(pipe.process(b))
+    log.flush()
+    if pipe is not None:
+        log.log_events(pipe.finish())
+        for z in pipe.zero_crossing:  # the band around the zero in use
+            log.log_zero_band(z.offset_nm or 0.0, z.config.band)
+    else:
+        log.log_events(sorted(stored, key=lambda e: e.t_ns))
+        for offset, band in band_from_events(stored).values():
+            log.log_zero_band(offset, band)
+    return log
