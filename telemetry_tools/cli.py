@@ -171,6 +171,8 @@ def _cmd_detect(args) -> int:
     wall = time.perf_counter() - t0
     for e in events:
         print(e.to_json() if args.json else str(e))
+        if args.details and not args.json:
+            print(f"{'':14}{e.details()}")
     counts = Counter(e.kind.value for e in events)
     span = max((g.t_end_ns for g in src.groups.values()), default=0) - \
         min((g.t_start_ns for g in src.groups.values()), default=0)
@@ -368,6 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "possible and print the events in time order")
     s.add_argument("file", help="MCAP recording")
     s.add_argument("--json", action="store_true", help="one JSON event per line")
+    s.add_argument("--details", action="store_true", help="every channel and value of each "
+                   "event on a line under it")
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration "
                    "(docs/detectors.md)")
     s.set_defaults(func=_cmd_detect)

@@ -223,5 +223,5 @@ class DataQuality:
         what = {EventKind.DATA_GAP: "invalid (NaN) samples", EventKind.SPIKE: "spike",
                 EventKind.STUCK_SENSOR: "stuck sensor", EventKind.SATURATION: "saturated"}[kind]
         return Event(kind, iv.t0, self.name, Severity.CAUTION, (ch,),
-                     f"{ch}: {what}, {iv.n} sample(s)", t_end_ns=iv.t1,
+                     f"{what}, {iv.n} sample(s)", t_end_ns=iv.t1,
                      values=(Quantity("samples", iv.n, "1"),))

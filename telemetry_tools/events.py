@@ -244,10 +244,18 @@ class Event:
         return cls.from_dict(json.loads(text))
 
     def __str__(self) -> str:
+        """One line that fits a terminal: time, severity, kind, the first channel (and how
+        many more), the message. Every value is in :meth:`details` and :meth:`to_json`."""
+        ch = self.channels[0] if self.channels else ""
+        if len(self.channels) > 1:
+            ch += f" +{len(self.channels) - 1}"
+        return (f"{self.t_ns / 1e9:10.3f} s  {self.severity.name:<8} {self.kind.value:<16} "
+                f"{ch:<24} {self.message}")
+
+    def details(self) -> str:
+        """Every channel and value, for a line of its own under :meth:`__str__`."""
         vals = ", ".join(str(v) for v in self.values)
-        ch = ",".join(self.channels)
-        return (f"{self.t_ns / 1e9:12.3f} s  {self.severity.name:<8} {self.kind.value:<16} "
-                f"{ch:<24} {self.message}{'  [' + vals + ']' if vals else ''}")
+        return f"channels: {', '.join(self.channels) or '-'}" + (f"; {vals}" if vals else "")
 
 
 _NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}

@@ -18,7 +18,11 @@ declared when, over the last ``min_cycles`` cycles,
   the absolute limit ``abs_limit_g``,
 
 and no known excitation (the FCS command channel) was active during the run or its
-ring-down. A hole in the data (a gap between blocks, or masked samples) of up to
+ring-down. One oscillation is one event: the tracks (channel x band) in LCO at the same
+frequency (within 5 %) form one *episode*; its first declaration raises the ``lco_onset``
+(the alarm does not wait for the other channels), later channels join it silently, and the
+episode's one ``lco_end`` comes when its last channel ends, naming every channel in it,
+the largest first. A hole in the data (a gap between blocks, or masked samples) of up to
 ``gap_bridge_s`` keeps the run of cycles (the filter restarts from rest at the first good
 sample, and the cycles of the next 1/band-low seconds, its settling, are not used): a lost
 telemetry packet does not end an LCO or delay its declaration. Amplitudes are in g at the
@@ -35,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import signal
@@ -147,6 +151,17 @@ class LcoConfig:
         return config_from(cls, data, "[lco]")
 
 
+@dataclass(eq=False)  # by identity: several tracks share one
+class _Episode:
+    """One oscillation seen on one or more channels (see module docstring)."""
+
+    frequency_hz: float
+    t_onset_ns: int
+    primary: str                                 # the channel that declared it first
+    tracks: set = field(default_factory=set)     # (group key, track) in LCO now
+    peaks: dict = field(default_factory=dict)    # channel -> peak amplitude (g)
+
+
 @dataclass
 class LcoState:
     """An LCO in progress on one channel and band."""
@@ -221,8 +236,7 @@ class LcoDetector:
         self._groups: dict[tuple[str, tuple[str, ...]], _GroupTracks] = {}
         self._expected: dict[str, int] = {}
         self._excitation = ExcitationLog()
-        self._history: deque = deque(maxlen=200)  # LcoState of recent LCOs (ended or not)
-        self._onsets: list = []  # declared in this block, emitted once every channel is done
+        self._episodes: dict[tuple, _Episode] = {}  # (group key, track) -> its episode
         self._last_t: dict[tuple, int] = {}
 
     @property
@@ -261,12 +275,24 @@ class LcoDetector:
                            *(st[k] for k in STATE_KEYS))
         if len(t):
             self._last_t[key] = int(t[-1])
-        events = [e for e in (self._record(g, ri[k], rf[k]) for k in range(len(ri)))
+        # the kernel reports track by track; episodes are formed in data-time order (an
+        # onset counts from its declaration), so that they do not depend on the blocking
+        when = [int(ri[k, 3]) if int(ri[k, 0]) == ONSET else int(ri[k, 2]) for k in range(len(ri))]
+        events = [e for e in (self._record(g, key, ri[k], rf[k])
+                              for k in sorted(range(len(ri)), key=lambda k: (when[k], k)))
                   if e is not None]
-        self._schedule_onsets()
         return events + self.context.ready_events()
 
-    def _record(self, g: _GroupTracks, ri, rf) -> Event | None:
+    def _episode_for(self, state: LcoState) -> _Episode | None:
+        """The oscillation in progress at this frequency (within 5 %), if any."""
+        best = None
+        for ep in dict.fromkeys(self._episodes.values()):  # each once, in a fixed order
+            r = abs(state.frequency_hz / ep.frequency_hz - 1)
+            if ep.tracks and r < 0.05 and (best is None or r < best[0]):
+                best = (r, ep)
+        return None if best is None else best[1]
+
+    def _record(self, g: _GroupTracks, key: tuple, ri, rf) -> Event | None:
         kind, tr, t_ns = int(ri[0]), int(ri[1]), int(ri[2])
         ch, b = g.tracks[tr]
         band = self.config.bands_hz[b]
@@ -274,38 +300,62 @@ class LcoDetector:
             f, amp, bgv, f_sigma, a_sigma, divergent = (float(v) for v in rf[:6])
             state = LcoState(ch, band, t_ns, f, amp, bgv, amp, declared_ns=int(ri[3]))
             g.active[tr] = state
-            self._history.append(state)
-            self._onsets.append((state, self._onset_builder(state, f_sigma, a_sigma,
-                                                            divergent > 0.5)))
+            ep = self._episode_for(state)
+            if ep is None:  # a new oscillation: the alarm, at once
+                ep = _Episode(f, t_ns, ch)
+                build = self._onset_builder(state, f_sigma, a_sigma, divergent > 0.5)
+                self.context.when_available(state.t_onset_ns, self._hinge or (), build,
+                                            known_ns=state.declared_ns)
+            ep.tracks.add((key, tr))
+            ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), amp)
+            self._episodes[(key, tr)] = ep
             return None
         s = g.active.get(tr)
+        ep = self._episodes.get((key, tr))
         if kind == GROWTH:
             peak, f = float(rf[0]), float(rf[1])
             if s is not None:
                 s.peak_amplitude_g = max(s.peak_amplitude_g, peak)
+            if ep is not None:
+                ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), peak)
+                if ch != ep.primary:
+                    return None  # the oscillation grows: said once, on its first channel
             return Event(EventKind.LCO_GROWTH, t_ns, self.name, Severity.WARNING, (ch,),
-                         f"LCO on {ch} grows to {peak:.2f} g",
+                         f"LCO grows to {peak:.2f} g",
                          values=(Quantity("amplitude", peak, "g"), Quantity("frequency", f, "Hz")))
         # END
         g.active.pop(tr, None)
         f, peak = float(rf[0]), float(rf[1])
-        onset = int(ri[4])
         if s is not None:
             s.end_ns = t_ns
             s.peak_amplitude_g = peak
-        dur = (t_ns - onset) / 1e9
-        return Event(EventKind.LCO_END, t_ns, self.name, Severity.ADVISORY, (ch,),
-                     f"LCO on {ch} ended ({_END_WHY[int(ri[3])]}) after {dur:.1f} s",
-                     t_end_ns=None, values=(Quantity("duration", dur, "s"),
-                                            Quantity("frequency", f, "Hz"),
-                                            Quantity("peak_amplitude", peak, "g")))
+        return self._end_track(key, tr, ch, t_ns, f, peak, _END_WHY[int(ri[3])], int(ri[4]))
+
+    def _end_track(self, key, tr, ch, t_ns, f, peak, why, onset_ns) -> Event | None:
+        """A track's LCO ended; the episode's ``lco_end`` when it was its last track."""
+        ep = self._episodes.pop((key, tr), None)
+        if ep is None:
+            ep = _Episode(f, onset_ns, ch, set(), {ch: peak})
+        ep.tracks.discard((key, tr))
+        ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), peak)
+        if ep.tracks:
+            return None
+        chans = tuple(sorted(ep.peaks, key=lambda c: (-ep.peaks[c], c)))
+        top = ep.peaks[chans[0]]
+        dur = (t_ns - ep.t_onset_ns) / 1e9
+        where = "" if len(chans) == 1 else f"; {len(chans)} channels"
+        return Event(EventKind.LCO_END, t_ns, self.name, Severity.ADVISORY, chans,
+                     f"LCO at {ep.frequency_hz:.2f} Hz ended ({why}) after {dur:.1f} s"
+                     f"{where}, peak {top:.2f} g",
+                     values=(Quantity("duration", dur, "s"), Quantity("frequency", f, "Hz"),
+                             Quantity("peak_amplitude", top, "g")))
 
     def _onset_builder(self, state: LcoState, f_sigma: float, a_sigma: float, divergent: bool):
         ch, f, amp, onset, t1, bgv = (state.channel, state.frequency_hz, state.amplitude_g,
                                       state.t_onset_ns, state.declared_ns, state.background_g)
 
-        def build(ctx, others):
-            chans = (ch, *others)
+        def build(ctx):
+            chans = (ch,)
             hm = ctx.value(self._hinge[0], onset) if self._hinge else math.nan
             zb = ctx.value(self._hinge[1], onset) if self._hinge else math.nan
             vals = [Quantity("frequency", f, "Hz", f_sigma),
@@ -317,30 +367,15 @@ class LcoDetector:
                 vals.append(Quantity("hinge_moment", hm, "N·m"))
                 inside = bool(zb > 0.5)
                 vals.append(Quantity("in_zero_band", 1.0 if inside else 0.0, "1"))
-                where = (" with the hinge moment in the near-zero band" if inside
-                         else f" (hinge moment {hm:+.0f} N·m, outside the near-zero band)")
+                where = (", hinge moment in the near-zero band" if inside
+                         else f", hinge moment {hm:+.0f} N·m, outside the near-zero band")
             what = "DIVERGENT OSCILLATION" if divergent else "LCO"
             vals.append(Quantity("divergent", 1.0 if divergent else 0.0, "1"))
             return Event(EventKind.LCO_ONSET, onset, self.name, Severity.WARNING, chans,
-                         f"KNOCK IT OFF: {what} {f:.2f} Hz, {amp:.2f} g on {ch}{where}",
+                         f"KNOCK IT OFF: {what} {f:.2f} Hz, {amp:.2f} g{where}",
                          values=tuple(vals))
 
         return build
-
-    def _schedule_onsets(self) -> None:
-        """Emit the onsets declared in this block. The channels involved are those in LCO at
-        the same frequency when this one was declared, judged on data time once every
-        channel of the block has been processed, so the list does not depend on blocking."""
-        for state, build in self._onsets:
-            t = state.declared_ns
-            others = tuple(sorted(
-                h.channel for h in self._history if h is not state and h.channel != state.channel
-                and h.declared_ns <= t and (h.end_ns is None or h.end_ns >= t)
-                and abs(h.frequency_hz / state.frequency_hz - 1) < 0.05))
-            self.context.when_available(state.t_onset_ns, self._hinge or (),
-                                        lambda ctx, b=build, o=others: b(ctx, o),
-                                        known_ns=state.declared_ns)
-        self._onsets = []
 
     def finish(self) -> list[Event]:
         events = []
@@ -348,15 +383,12 @@ class LcoDetector:
             for tr, st in sorted(g.active.items()):
                 t_end = self._last_t.get(key, st.declared_ns)
                 st.end_ns = t_end
-                dur = (t_end - st.t_onset_ns) / 1e9
-                events.append(Event(
-                    EventKind.LCO_END, t_end, self.name, Severity.ADVISORY, (st.channel,),
-                    f"LCO on {st.channel} ended ({_END_WHY[END_OF_DATA]}) after {dur:.1f} s",
-                    values=(Quantity("duration", dur, "s"),
-                            Quantity("frequency", st.frequency_hz, "Hz"),
-                            Quantity("peak_amplitude", g.state["lco_peak"][tr], "g"))))
+                e = self._end_track(key, tr, st.channel, t_end, st.frequency_hz,
+                                    float(g.state["lco_peak"][tr]), _END_WHY[END_OF_DATA],
+                                    st.t_onset_ns)
+                if e is not None:
+                    events.append(e)
             g.active.clear()
-        self._schedule_onsets()
         return events + self.context.ready_events(final=True)
 
     def _note_excitation(self, block: Block, t: np.ndarray) -> None:

@@ -381,13 +381,13 @@ class ZeroCrossingDetector:
             self._offset = self._ground_sum / self._ground_n
             return [Event(
                 EventKind.ZERO_OFFSET, t_off, self.name, Severity.INFO, (c.channel,),
-                f"{c.channel}: on-ground reading {self._offset:+.1f} N·m over "
-                f"{dur:.1f} s taken as the zero (a calibration offset, not a crossing)",
+                f"on-ground reading {self._offset:+.1f} N·m over "
+                f"{dur:.1f} s taken as the zero (a calibration offset)",
                 values=(Quantity("offset", self._offset, "N·m"),
                         Quantity("ground_time", dur, "s")))]
         return [Event(
             EventKind.ZERO_OFFSET, t_off, self.name, Severity.CAUTION, (c.channel,),
-            f"{c.channel}: only {dur:.1f} s on the ground (< {c.ground_min_s:g} s): zero not "
+            f"only {dur:.1f} s on the ground (< {c.ground_min_s:g} s): zero not "
             f"measured, the gauge's own zero is used; set offset_nm to correct it",
             values=(Quantity("offset", 0.0, "N·m"), Quantity("ground_time", dur, "s")))]
 
@@ -405,7 +405,7 @@ class ZeroCrossingDetector:
         events = self._take_off(t_first)
         events[-1:] = [Event(
             EventKind.ZERO_OFFSET, t_first, self.name, Severity.CAUTION, (self.config.channel,),
-            f"{self.config.channel}: no dynamic pressure for {self.config.max_wait_q_s:g} s: "
+            f"no dynamic pressure for {self.config.max_wait_q_s:g} s: "
             f"ground or air unknown, the gauge's own zero is used",
             values=(Quantity("offset", 0.0, "N·m"),))] if events else []
         return events + self._drain(final=False)
@@ -429,7 +429,7 @@ class ZeroCrossingDetector:
                 return None
             flight = self._flight_values(ctx, t_ns)
             return Event(EventKind.ZERO_CROSSING, t_ns, self.name, Severity.ADVISORY, (c.channel,),
-                         f"{c.channel} crosses zero ({direction}, {rate:+.0f} N·m/s)"
+                         f"crosses zero ({direction}, {rate:+.0f} N·m/s)"
                          + ("" if self._offset is not None else " [zero not measured on ground]")
                          + ("" if flight else " [no flight data at this time]"),
                          values=(Quantity("rate", rate, "N·m/s"),
@@ -456,10 +456,10 @@ class ZeroCrossingDetector:
                     Quantity("band", c.band, "N·m"))
             if dwell is not None:
                 vals += (Quantity("dwell", dwell, "s"),)
-            msg = (f"{c.channel} inside the near-zero band (+-{c.band:.0f} N·m): ZERO LOAD"
+            msg = (f"inside the near-zero band (+-{c.band:.0f} N·m): ZERO LOAD"
                    + (" (too fast)" if guidance_fast else "")
                    if kind == EventKind.ZERO_BAND_ENTER
-                   else f"{c.channel} leaves the near-zero band after {dwell:.1f} s"
+                   else f"leaves the near-zero band after {dwell:.1f} s"
                    + (" (end of data)" if final else (f" ({why})" if why else "")))
             return Event(kind, t_ns, self.name, Severity.INFO, (c.channel,), msg,
                          values=vals + self._flight_values(ctx, t_ns))

@@ -113,6 +113,32 @@ def test_lco_detected_near_zero_hinge_moment_only(flight_b):
     assert len(kinds(events, "lco_end")) == len(onsets)
 
 
+def test_one_oscillation_is_one_event_naming_every_channel(flight_b):
+    """Issue 10 row 8: one LCO gave four ``lco_onset`` events, one per accelerometer, and
+    event lines of over 300 characters. Now: one onset (the alarm, at the first channel's
+    declaration) and one end per oscillation, the end naming every channel, largest
+    first; each line fits a terminal."""
+    sim, blocks = flight_b
+    events = Pipeline(sim.registry).run(blocks)
+    onsets, ends = kinds(events, "lco_onset"), kinds(events, "lco_end")
+    truth = sim.truth.lco_intervals
+    for lco in truth:
+        hits = [e for e in onsets if lco["t_start_ns"] - 2e9 <= e.t_ns <= lco["t_end_ns"]]
+        assert len(hits) == 1, hits
+    assert len(onsets) == len(ends) == len(truth)
+    accels = {s.name for s in sim.registry.by_quantity("acceleration")}
+    for e in ends:
+        assert len(e.channels) == len(set(e.channels)) and set(e.channels) <= accels
+    widest = max(ends, key=lambda e: len(e.channels))
+    assert set(widest.channels) == accels  # the strong LCO shows on every accelerometer
+    # largest first: the surface tip moves most, the pilot seat least
+    assert widest.channels[0] == "accel_surface_tip_g" and widest.channels[-1] == \
+        "accel_pilot_seat_g"
+    assert f"; {len(accels)} channels, peak" in widest.message
+    assert max(len(str(e)) for e in events) <= 160
+    assert all(e.channels[0] in str(e) for e in events if e.channels)
+
+
 def test_no_lco_alarm_in_the_lco_free_flight(flight_a):
     """Scenario (a): turbulence, a log sweep and raps; no LCO alarm."""
     sim, blocks = flight_a

@@ -217,8 +217,11 @@ def alarm_view(alarm) -> AlarmView:
         where = " | surface UNLOADED (near-zero hinge moment)" if inside else ""
     what = "DIVERGENT OSCILLATION" if any(v.name == "divergent" and v.value > 0.5
                                           for v in e.values) else "LCO"
-    return AlarmView(True, f"KNOCK IT OFF - {what} {f:.2f} Hz, {a:.2f} g on "
-                           f"{', '.join(e.channels)} at t = {e.t_ns / 1e9:.1f} s{where}")
+    on = e.channels[0] if e.channels else "?"
+    if len(e.channels) > 1:
+        on += f" (+{len(e.channels) - 1} more)"
+    return AlarmView(True, f"KNOCK IT OFF - {what} {f:.2f} Hz, {a:.2f} g on {on} at "
+                           f"t = {e.t_ns / 1e9:.1f} s{where}")
 
 
 def spectrogram_figure(t_ns: np.ndarray, y: np.ndarray, rate_hz: float, *, title: str,
