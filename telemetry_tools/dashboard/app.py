@@ -554,16 +554,20 @@ def _modal_rows(state: LiveState, hm_channel: str | None = None) -> list[tuple]:
             for (e, f, z), n, h in zip(est, nz_at, hm_at)]
 
 
-def serve_dashboard(app: dash.Dash, host: str = "127.0.0.1", port: int = 8050):
+def serve_dashboard(app: dash.Dash, host: str = "127.0.0.1", port: int = 8050,
+                    allowed_hosts=()):
     """Serve ``app`` on a background thread; returns ``(thread, url)``.
 
     The port is bound here, before the thread starts: a port in use (an old monitor still
     serving) is a :class:`~telemetry_tools.errors.TransportError` at start, never a
-    dashboard that silently is not there.
+    dashboard that silently is not there. Only requests addressed to this server are
+    answered (``Host``: localhost, an IP literal or one of ``allowed_hosts``; else 403),
+    and malformed ones get a 4xx without a traceback (see ``_http``).
     """
     from werkzeug.serving import make_server
 
     from ..errors import TransportError
+    from ._http import HostGuard, install_error_handlers
 
     logging.getLogger("werkzeug").setLevel(logging.WARNING)
     try:
@@ -573,6 +577,9 @@ def serve_dashboard(app: dash.Dash, host: str = "127.0.0.1", port: int = 8050):
         raise TransportError(f"dashboard {host}:{port}: cannot serve there ({why}); "
                              f"is another monitor running? give another with --dashboard "
                              f"HOST:PORT") from None
+    install_error_handlers(app.server)
+    app.server.wsgi_app = HostGuard(app.server.wsgi_app, server.server_port,
+                                    (*allowed_hosts, host))
     th = threading.Thread(target=server.serve_forever, name="dashboard", daemon=True)
     th.start()
     return th, f"http://{host}:{server.server_port}/"
