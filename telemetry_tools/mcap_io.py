@@ -1116,9 +1116,18 @@ def recover(source: str | os.PathLike, output: str | os.PathLike) -> RecoveryRep
     Raises
     ------
     NotMcapError, RecordingError
-        When nothing can be read.
+        When nothing can be read, or nothing is left to recover (no block and no event):
+        no empty output is written.
     """
     rec = Recording(source, skip_corrupt=True)
+    try:
+        if next(iter(rec.iter_blocks()), None) is None and not rec.events:
+            why = rec.integrity.reason if not rec.integrity.complete else "it holds no data"
+            raise RecordingError(str(source), None, f"nothing to recover: {why}; no output "
+                                 f"written")
+    except BaseException:
+        rec.close()
+        raise
     samples: dict[str, int] = {}
     t_end: dict[str, int] = {}
     n_blocks = 0

@@ -12,6 +12,7 @@ Configuration (TOML or dict; unknown keys rejected)::
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from typing import Iterable
@@ -23,7 +24,7 @@ from .channels import ChannelRegistry
 from .data_quality import DataQuality, DataQualityConfig
 from .detector_base import FLIGHT_KEYS, FlightContext
 from .errors import ConfigError
-from .events import Event
+from .events import Event, EventKind, Severity
 from .lco_detector import LcoConfig, LcoDetector
 from .zero_crossing import ZeroCrossingConfig, ZeroCrossingDetector
 
@@ -115,6 +116,33 @@ class Pipeline:
 
             self.modal = ModalTracker(cfg.modal, self.context, accel)
         self.n_blocks = 0
+        self._t_first: int | None = None
+        #: Why a detector does not run on this stream (said once, at the first block).
+        self.notes = self._notes(registry, accel)
+
+    def _notes(self, registry: ChannelRegistry, accel: tuple) -> list[str]:
+        cfg = self.config
+        for what, names in (("[lco] channels", cfg.lco.channels if cfg.lco else None),
+                            ("[modal] channels", getattr(cfg.modal, "channels", None))):
+            missing = [c for c in (names or ()) if c not in registry]
+            if missing:
+                raise ConfigError(f"{what} {missing} are not in the stream; its accelerometers: "
+                                  f"{list(accel)}")
+        notes = []
+        if not self.zero_crossing:
+            notes.append("no hinge-moment channel (quantity hinge_moment): no zero-crossing "
+                         "detection and no near-zero band; LCO onsets cannot say whether the "
+                         "surface was unloaded")
+        if not accel and (cfg.lco is not None or cfg.modal is not None):
+            notes.append("no accelerometer (quantity acceleration): the LCO detector"
+                         + (" and the modal tracker do" if cfg.modal is not None else " does")
+                         + " not run")
+        other = [s.name for s in registry if s.quantity == "other"]
+        if other:
+            notes.append(f"{len(other)} channel(s) of quantity 'other' are recorded but not "
+                         f"watched ({', '.join(other[:4])}{', ...' if len(other) > 4 else ''}):"
+                         f" give them a quantity (docs/csv_import.md)")
+        return notes
 
     @property
     def detectors(self) -> list:
@@ -122,9 +150,25 @@ class Pipeline:
                 *([self.modal] if self.modal else [])]
 
     def process(self, block: Block) -> list[Event]:
-        """Events produced by one block (and by earlier blocks whose values just arrived)."""
+        """Events produced by one block (and by earlier blocks whose values just arrived).
+        No event is stamped before the stream's first sample (a delay-corrected time can
+        fall there: it is moved to the first sample)."""
         self.n_blocks += 1
+        notes = []
+        if self._t_first is None:
+            self._t_first = block.t0_ns
+            notes = [Event(EventKind.NOTE, block.t0_ns, "pipeline", Severity.ADVISORY, (), n)
+                     for n in self.notes]
         self.context.note_time(block.end_ns)
+        return notes + self._not_before_data(self._process(block))
+
+    def _not_before_data(self, events: list[Event]) -> list[Event]:
+        t0 = self._t_first
+        return [e if t0 is None or e.t_ns >= t0 else dataclasses.replace(
+            e, t_ns=t0, t_end_ns=None if e.t_end_ns is None else max(e.t_end_ns, t0))
+            for e in events]
+
+    def _process(self, block: Block) -> list[Event]:
         events = self.data_quality.process(block)
         mask = self.data_quality.last_mask
         t = block.times_ns()
@@ -147,7 +191,7 @@ class Pipeline:
         events = self.data_quality.finish()
         for det in self.detectors:
             events += det.finish()
-        return events + self.context.ready_events(final=True)
+        return self._not_before_data(events + self.context.ready_events(final=True))
 
     def run(self, blocks: Iterable[Block]) -> list[Event]:
         """All events of a stream, in time order."""

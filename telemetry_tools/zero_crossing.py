@@ -385,10 +385,14 @@ class ZeroCrossingDetector:
                 f"{dur:.1f} s taken as the zero (a calibration offset)",
                 values=(Quantity("offset", self._offset, "N·m"),
                         Quantity("ground_time", dur, "s")))]
+        why = (f"only {dur:.1f} s on the ground (< {c.ground_min_s:g} s)"
+               if self.context.expected is None or "dynamic_pressure_pa" in self.context.expected
+               else
+               "no dynamic-pressure channel (ground and air cannot be told apart)")
         return [Event(
             EventKind.ZERO_OFFSET, t_off, self.name, Severity.CAUTION, (c.channel,),
-            f"only {dur:.1f} s on the ground (< {c.ground_min_s:g} s): zero not "
-            f"measured, the gauge's own zero is used; set offset_nm to correct it",
+            f"{why}: zero not measured, the gauge's own zero is used; set offset_nm to "
+            f"correct it",
             values=(Quantity("offset", 0.0, "N·m"), Quantity("ground_time", dur, "s")))]
 
     def _give_up_waiting(self) -> list[Event]:

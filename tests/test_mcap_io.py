@@ -208,6 +208,11 @@ def test_truncation_at_random_offsets_recovers_every_complete_chunk(tmp_path):
         assert_same_blocks(got, want)
         n_seen.add(len(want))
         out = tmp_path / f"rec_{cut}.mcap"
+        if not want:  # nothing left to recover: an error, and no empty output (issue 10)
+            with pytest.raises(RecordingError, match="nothing to recover"):
+                recover(p, out)
+            assert not out.exists()
+            continue
         report = recover(p, out)
         with open_recording(out) as clean:
             assert clean.integrity.complete
