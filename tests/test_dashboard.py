@@ -13,9 +13,9 @@ pytest.importorskip("dash")
 from simulator import load_scenario  # noqa: E402
 from telemetry_tools import Block  # noqa: E402
 from telemetry_tools.dashboard import figures as fg  # noqa: E402
-from telemetry_tools.dashboard.app import (FAST_CHARTS, SLOW_CHARTS, build_app,  # noqa: E402
-                                           panel_channels, render_fast, render_slow,
-                                           stream_chart)
+from telemetry_tools.dashboard.app import (FAST_CHARTS, SLOW_CHARTS,  # noqa: E402
+                                           apply_stream, build_app, panel_channels,
+                                           render_fast, render_slow, stream_chart)
 from telemetry_tools.events import Event, EventKind, Quantity, Severity  # noqa: E402
 from telemetry_tools.live_state import LiveState, MonitorStatus  # noqa: E402
 from telemetry_tools.monitor import Monitor  # noqa: E402
@@ -104,19 +104,15 @@ def test_streamed_chart_equals_a_full_redraw_and_sends_only_new_bins():
     sizes = []
     for i in range(0, len(blocks), 5):   # the monitor delivers; the browser polls between
         st.blocks(blocks[i:i + 5])
-        u = stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, shown and shown["have"])
-        if u.figure is not None:
-            n_full += 1
-            shown = {"x": [list(d["x"]) for d in u.figure["data"][:2]],
-                     "y": [list(d["y"]) for d in u.figure["data"][:2]]}
-        elif u.extend is not None:
-            n_ext += 1
-            upd, idx, max_points = u.extend
-            for j, x, y in zip(idx, upd["x"], upd["y"]):
-                shown["x"][j] = (shown["x"][j] + list(x))[-max_points:]
-                shown["y"][j] = (shown["y"][j] + list(y))[-max_points:]
-                sizes.append(len(x))
-        shown["have"] = u.have
+        report = shown and {k: shown[k] for k in ("fid", "sig", "bins")}
+        u = stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, report, fid=i)
+        n_full += u.figure is not None
+        n_ext += u.extend is not None
+        if u.extend is not None:
+            sizes += [len(x) for x in u.extend["x"]]
+        shown = apply_stream(shown, u.figure, u.extend)
+        assert not shown["hole"]
+        assert {k: shown[k] for k in ("fid", "sig", "bins")} == u.have
     assert n_full == 1 and n_ext > 100  # the first draw, then only new bins
     assert max(sizes) <= 3 * 5 * 50 // 20 + 3   # only the bins the new packets completed
     ref = stream_chart(st, "Acc", ["a_g", "b_g"], "g", window).figure
@@ -129,7 +125,53 @@ def test_streamed_chart_equals_a_full_redraw_and_sends_only_new_bins():
         assert np.array_equal(y[sel], np.asarray(ref["data"][j]["y"]), equal_nan=True)
     # a test-point mark changes the layout: the next update is a full redraw
     st.mark("TP 1")
-    assert stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, shown["have"]).figure
+    assert stream_chart(st, "Acc", ["a_g", "b_g"], "g", window, u.have).figure
+
+
+def test_a_browser_that_missed_an_update_is_sent_its_bins_again_never_joined():
+    """Issue 10 row 2: with the machine busy, live charts drew straight lines across
+    0.3-2 s holes that a reload filled. The browser reports what it holds; an update it
+    never applied is sent again, one it applied twice is trimmed, and a stretch it lacks
+    is broken by a gap and redrawn, never joined by a line."""
+    rng = np.random.default_rng(4)
+    st = LiveState(window_s=60.0)
+    blocks = [Block("fast", k, k * 50_000_000, 2000.0, ("a_g",), rng.standard_normal((100, 1)))
+              for k in range(400)]
+    window = 10.0
+    st.blocks(blocks[:40])
+    u = stream_chart(st, "Acc", ["a_g"], "g", window, None, fid="f1")
+    shown = apply_stream(None, u.figure, None)
+    lost = None
+    for i in range(40, 400, 5):
+        st.blocks(blocks[i:i + 5])
+        report = {k: shown[k] for k in ("fid", "sig", "bins")}
+        u = stream_chart(st, "Acc", ["a_g"], "g", window, report)
+        if i == 100:
+            lost = u  # this response never reaches the browser
+            continue
+        shown = apply_stream(shown, u.figure, u.extend)
+        if i == 200:
+            shown = apply_stream(shown, u.figure, u.extend)  # applied twice: trimmed
+        assert not shown["hole"]
+    assert lost is not None and lost.extend is not None
+    ref = stream_chart(st, "Acc", ["a_g"], "g", window).figure
+    left = ref["layout"]["xaxis"]["range"][0]
+    x, y = np.array(shown["x"][0]), np.array(shown["y"][0], dtype=float)
+    sel = x >= left
+    assert np.array_equal(x[sel], np.asarray(ref["data"][0]["x"]))
+    assert np.array_equal(y[sel], np.asarray(ref["data"][0]["y"]), equal_nan=True)
+    bin_s = fg.bin_width_ns(window) / 1e9
+    assert np.all(np.diff(x) > 0) and np.max(np.diff(x)) < 2 * bin_s + 1e-6
+    # an extend that skips bins the browser lacks (it was reset behind the server's back)
+    # is drawn after a gap and marks the chart for a redraw
+    behind = dict(shown, bins={"a_g": shown["bins"]["a_g"] - 30})
+    st.blocks([Block("fast", 401, 400 * 50_000_000, 2000.0, ("a_g",),
+                     rng.standard_normal((100, 1)))])
+    u = stream_chart(st, "Acc", ["a_g"], "g", window, {k: shown[k] for k in
+                                                       ("fid", "sig", "bins")})
+    got = apply_stream(behind, None, u.extend)
+    new = len(u.extend["y"][0])
+    assert got["hole"] and np.isnan(got["y"][0][-new - 1])  # a gap before the new bins
 
 
 def test_strip_chart_band_zero_gaps_and_marks():

@@ -92,13 +92,30 @@ def _text(drv, el_id):
     return els[0].text if els else ""
 
 
+def _hm_point(drv):
+    return drv.execute_script(
+        "var g = document.querySelector('#hm .js-plotly-plot');"
+        "if (!(g && g.data && g.data.length && g.data[0].x.length)) return [0, 0, 0];"
+        "var x = g.data[0].x; return [x.length, x[x.length - 1],"
+        " g._fullLayout.xaxis.range[1]];")
+
+
 def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
+    """Waits for each condition with a generous deadline (issue 10 row 7: on a loaded
+    machine the alarm came before a fourth distinct chart update was seen)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
 
     def watch(drv, mon, state):
         seen, updates, points = {}, set(), []
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 120 and "alarm" not in seen:
+
+        def streamed():
+            p = np.array(points, dtype=float)
+            return any(a[2] > 0 and b[1] == a[1] and b[0] > a[0] and b[3] > a[3]
+                       for a, b in zip(p[:-1], p[1:]))
+
+        while time.monotonic() - t0 < 240 and not (
+                "alarm" in seen and len(updates - {"", "0"}) >= 4 and streamed()):
             u = _text(drv, "updates")
             updates.add(u)
             g, a = _text(drv, "guidance"), _text(drv, "alarm")
@@ -108,18 +125,13 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
             if "KNOCK IT OFF" in a and "alarm" not in seen:
                 seen["alarm"] = time.monotonic()
                 drv.save_screenshot(str(ARTIFACTS / "dashboard_b_lco_alarm.png"))
-            x = drv.execute_script(
-                "var g = document.querySelector('#hm .js-plotly-plot');"
-                "if (!(g && g.data && g.data.length && g.data[0].x.length)) return [0, 0, 0];"
-                "var x = g.data[0].x; return [x.length, x[x.length - 1],"
-                " g._fullLayout.xaxis.range[1]];")
-            points.append((*_counts(u), *x))
+            points.append((*_counts(u), *_hm_point(drv)))
             time.sleep(0.2)
         drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
         return seen, updates, points
 
     seen, updates, points = _fly("ht_clearance_lco", 60, 4, watch)
-    assert len(updates - {"", "0"}) >= 3, updates          # the charts were updated
+    assert len(updates - {"", "0"}) >= 4, updates          # the charts were updated
     p = np.array(points, dtype=float)  # n updates, n full redraws, n points, last x, right
     assert p[:, 2].max() > 100                               # with hinge-moment data
     has = p[:, 2] > 0
@@ -132,6 +144,88 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
     assert streamed, points
     assert "zero" in seen and "alarm" in seen, seen
     assert seen["zero"] <= seen["alarm"]                     # ZERO LOAD, then the alarm
+
+
+_TRACES_JS = """
+var out = {};
+['hm', 'surface', 'airframe', 'nz'].forEach(function(id) {
+    var g = document.querySelector('#' + id + ' .js-plotly-plot');
+    if (!(g && g.data && g._fullLayout)) { return; }
+    out[id] = {range: g._fullLayout.xaxis.range, traces: g.data.filter(function(t) {
+        return t.name != 'data gap'; }).map(function(t) {
+        return {name: t.name, x: Array.from(t.x || []), y: Array.from(t.y || [])}; })};
+});
+return out;"""
+
+
+def _joins(traces, bin_s):
+    """Segments joining two drawn points more than two bins apart (adjacent bins' points
+    are less than two bins apart; a gap marker is a null y)."""
+    bad = []
+    for cid, chart in traces.items():
+        for t in chart["traces"]:
+            x = np.array(t["x"], dtype=float)
+            y = np.array([np.nan if v is None else v for v in t["y"]], dtype=float)
+            ok = np.isfinite(y[:-1]) & np.isfinite(y[1:])
+            dx = np.diff(x)
+            for i in np.flatnonzero(ok & (dx > 2 * bin_s + 1e-3)):
+                bad.append((cid, t["name"], x[i], x[i + 1]))
+    return bad
+
+
+def test_no_invented_lines_with_the_cpu_loaded_and_a_reload_draws_the_same():
+    """Acceptance (issue 10 row 2): with a CPU-bound process beside the monitor, no chart
+    joins two points more than a bin apart without a gap marker, and the reloaded page
+    draws the points the live page drew."""
+    from telemetry_tools.dashboard import figures as fg
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    window_s = 30
+    bin_s = fg.bin_width_ns(window_s) / 1e9
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        def watch(drv, mon, state):
+            from selenium.webdriver.support.ui import WebDriverWait
+
+            bad, samples = [], 0
+            while mon.is_alive():  # the whole flight, checked every second
+                traces = drv.execute_script(_TRACES_JS)
+                bad += _joins(traces, bin_s)
+                samples += bool(traces)
+                time.sleep(1.0)
+            # the stream has ended: once the live page has caught up, reload and compare
+            WebDriverWait(drv, 60).until(lambda d: _text(d, "link").startswith("NO DATA"))
+            time.sleep(3.0)
+            live = drv.execute_script(_TRACES_JS)
+            drv.save_screenshot(str(ARTIFACTS / "dashboard_loaded_live.png"))
+            drv.refresh()
+            WebDriverWait(drv, 60).until(lambda d: (lambda t: len(t) == 4 and all(
+                c["traces"] and c["traces"][0]["x"] for c in t.values())
+                and t["hm"]["range"] == live["hm"]["range"])(d.execute_script(_TRACES_JS)))
+            time.sleep(1.0)
+            reloaded = drv.execute_script(_TRACES_JS)
+            drv.save_screenshot(str(ARTIFACTS / "dashboard_loaded_reloaded.png"))
+            return bad + _joins(live, bin_s), samples, live, reloaded
+
+        bad, samples, live, reloaded = _fly("ht_clearance_lco", 144, 6, watch)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    assert samples >= 10
+    assert bad == [], bad[:10]
+    for cid in ("hm", "surface", "airframe", "nz"):
+        left, right = live[cid]["range"]
+        a = {t["name"]: t for t in live[cid]["traces"]}
+        b = {t["name"]: t for t in reloaded[cid]["traces"]}
+        assert a.keys() == b.keys(), cid
+        for name in a:
+            xa, xb = np.array(a[name]["x"], float), np.array(b[name]["x"], float)
+            ya = np.array([np.nan if v is None else v for v in a[name]["y"]], float)
+            yb = np.array([np.nan if v is None else v for v in b[name]["y"]], float)
+            sa, sb = xa >= left + bin_s, xb >= left + bin_s  # the left edge's bin aside
+            assert np.array_equal(xa[sa], xb[sb]), (cid, name)
+            assert np.allclose(ya[sa], yb[sb], equal_nan=True, rtol=0, atol=1e-9), (cid, name)
 
 
 def _counts(text):

@@ -3,6 +3,7 @@ builders of :mod:`.figures`. Served on 127.0.0.1 unless told otherwise."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 import threading
 import time
@@ -20,6 +21,7 @@ from . import figures as fg
 
 __all__ = ["build_app", "render", "render_fast", "render_slow", "stream_chart",
            "replay_panel", "replay_text", "seek_replay", "shown_channels", "MAX_TRACES",
+           "apply_stream",
            "serve_dashboard", "panel_channels", "ChartUpdate", "FastRender"]
 
 _BANNER = {"padding": "10px 14px", "fontSize": "22px", "fontWeight": "bold",
@@ -165,6 +167,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
     # requests that pile up while the monitor is busy must not each render again
     cache: dict = {}
     lock = threading.Lock()
+    figure_ids = itertools.count(1)  # each full strip-chart figure gets its own id
 
     def cached(part, version, window_s, fn):
         with lock:
@@ -187,37 +190,36 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                   [State(f"{cid}-channels", "value") for cid in FAST_CHARTS],
                   prevent_initial_call=True)
     def _update(_n, window_s, seen, applied, *picked):
-        # seen: what this browser holds (state version, window, updates, full redraws, and
-        # per chart the layout signature and last bin streamed), so each browser is sent
-        # only the bins it does not have
+        # applied: what this browser holds (stream-done, reported by _STREAM_JS: per chart
+        # the figure it extends and its last bin per trace); seen: what the server sent
+        # last (state version, window, picks, update counts), to skip an update when
+        # nothing moved
         version = state.version
         seen = seen or {}
+        applied = applied or {}
         r_text = replay_text(replay.status()) if replay is not None else ""
         picked = list(picked)
         shown = dict(zip(FAST_CHARTS, picked))
-        if seen.get("v") == version and seen.get("w") == window_s and seen.get("p") == picked:
+        holes = set(applied.get("holes") or ())
+        if seen.get("v") == version and seen.get("w") == window_s and \
+                seen.get("p") == picked and not holes:
             # nothing new; the link line still ages (a stale link must show)
             link = fg.link_view(state.latest_status, time.monotonic())
             return ([dash.no_update] * (len(FAST_CHARTS) + 5)
                     + [link, dash.no_update, r_text, dash.no_update, False])
-        have = dict(seen.get("charts") or {})  # a window change redraws (it is in the sig)
-        if have and applied and applied.get("n") == seen.get("n"):
-            for cid in applied.get("failed", ()):
-                have.pop(cid, None)  # the browser could not apply it: redraw that chart
-        f = render_fast(state, window_s, registry_of(), have, time.monotonic(), shown)
+        have = {cid: h for cid, h in (applied.get("charts") or {}).items() if cid not in holes}
+        f = render_fast(state, window_s, registry_of(), have, time.monotonic(), shown,
+                        fid=next(figure_ids))
         n_upd = seen.get("n", 0) + 1
         n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
         nu = dash.no_update
-        stream = {"n": n_upd, "range": f.x_range_s,
+        stream = {"n": n_upd, "range": f.x_range_s, "ids": list(FAST_CHARTS),
                   "extend": {cid: c.extend for cid, c in zip(FAST_CHARTS, f.charts)
-                             if c.extend is not None},
-                  "follow": [cid for cid, c in zip(FAST_CHARTS, f.charts)
-                             if c.figure is None and c.extend is None]}
+                             if c.extend is not None}}
         return ([nu if c.figure is None else c.figure for c in f.charts]
                 + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
                    f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)", r_text,
-                   {"v": version, "w": window_s, "p": picked, "n": n_upd, "full": n_full,
-                    "charts": {cid: c.have for cid, c in zip(FAST_CHARTS, f.charts)}},
+                   {"v": version, "w": window_s, "p": picked, "n": n_upd, "full": n_full},
                    False])
 
     app.clientside_callback(_STREAM_JS, Output("stream-done", "data"), Input("stream", "data"),
@@ -287,34 +289,71 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
     return app
 
 
-#: Applies a streamed update in the browser: each chart's new bins are appended to its traces
-#: (keeping the last maxPoints, as extendData does) and its x range moved, in one
-#: ``Plotly.update`` per chart. Dash's extendData prop costs three redraws per chart (extend,
-#: a re-render of the synced figure prop, the range relayout): 25-90 ms each in a software-
-#: rendered browser, more than a 4 Hz tick allows for four charts.
+#: Applies a streamed update in the browser (the JavaScript twin of :func:`apply_stream`).
+#: The browser is the authority on what each chart holds: the figure it extends (``fid``,
+#: from the full figure's ``layout.meta``), and the last bin of every trace. It appends
+#: only bins it does not hold (an overlap is trimmed), breaks the line with a gap where a
+#: stretch was skipped, and reports its holdings, from which the server sends the next
+#: update; a chart redrawn from its figure prop (or never drawn) starts again from that
+#: figure's ``meta``. Appending and moving the x range are one ``Plotly.update`` per chart
+#: (Dash's extendData prop costs three redraws per chart).
 _STREAM_JS = """function(s) {
     var nu = window.dash_clientside.no_update;
     if (!s) { return nu; }
-    var failed = [];  // charts not applied: the server redraws them whole next time
-    if (!window.Plotly) { return {n: s.n, failed: Object.keys(s.extend)}; }
+    var out = {n: s.n, charts: {}, holes: []};
+    if (!window.Plotly) { return out; }
     var gd_of = function(id) { return document.querySelector('#' + id + ' .js-plotly-plot'); };
-    Object.keys(s.extend).forEach(function(id) {
-        var gd = gd_of(id), e = s.extend[id];
-        if (!(gd && gd.data && gd.data.length >= e[1].length)) { failed.push(id); return; }
-        var upd = e[0], idx = e[1], max = e[2], xs = [], ys = [];
-        idx.forEach(function(j, k) {
-            xs.push(Array.from(gd.data[j].x || []).concat(upd.x[k]).slice(-max));
-            ys.push(Array.from(gd.data[j].y || []).concat(upd.y[k]).slice(-max));
-        });
-        Plotly.update(gd, {x: xs, y: ys}, s.range ? {'xaxis.range': s.range} : {}, idx);
+    var lastx = function(gd, j) {
+        var x = gd.data[j] && gd.data[j].x;
+        return (x && x.length) ? x[x.length - 1] : null;
+    };
+    s.ids.forEach(function(id) {
+        var gd = gd_of(id);
+        if (!(gd && gd.data && gd.layout)) { return; }
+        var meta = (gd.layout.meta || {}).lco;
+        var h = gd._lco;
+        var reset = !h || !meta || h.fid !== meta.fid || h.names.some(function(nm, j) {
+            return lastx(gd, j) !== h.lastx[j]; });
+        if (reset) {
+            if (!meta) { return; }
+            h = gd._lco = {fid: meta.fid, sig: meta.sig, names: meta.names.slice(),
+                           bins: Object.assign({}, meta.bins),
+                           lastx: meta.names.map(function(nm, j) { return lastx(gd, j); })};
+        }
+        var e = s.extend[id];
+        if (e && e.fid === h.fid) {
+            var xs = [], ys = [], idx = [], hole = false;
+            e.names.forEach(function(nm, k) {
+                var j = h.names.indexOf(nm);
+                var have = h.bins[nm];
+                if (j < 0 || have === undefined || e.to[k] <= have) { return; }
+                var x = e.x[k], y = e.y[k], cut = 0;
+                if (e.from[k] <= have) {        // an overlap: drop the bins it holds
+                    var edge = (have + 1) * e.bin_s - 1e-6;
+                    while (cut < x.length && x[cut] < edge) { cut++; }
+                    x = x.slice(cut); y = y.slice(cut);
+                } else if (e.from[k] > have + 1) {  // a stretch it never got: a gap
+                    if (x.length) { x = [x[0]].concat(x); y = [null].concat(y); }
+                    if (e.after[k] !== have) { hole = true; }
+                }
+                xs.push(Array.from(gd.data[j].x || []).concat(x).slice(-e.max));
+                ys.push(Array.from(gd.data[j].y || []).concat(y).slice(-e.max));
+                idx.push(j);
+                h.bins[nm] = e.to[k];
+            });
+            if (idx.length) {
+                Plotly.update(gd, {x: xs, y: ys}, s.range ? {'xaxis.range': s.range} : {}, idx);
+                idx.forEach(function(j) { h.lastx[j] = lastx(gd, j); });
+            } else if (s.range) {
+                Plotly.relayout(gd, {'xaxis.range': s.range});
+            }
+            if (hole) { out.holes.push(id); }
+        } else if (s.range && gd._fullLayout) {
+            Plotly.relayout(gd, {'xaxis.range': s.range});
+        }
+        out.charts[id] = {fid: h.fid, sig: h.sig, bins: Object.assign({}, h.bins)};
     });
-    if (s.range) {
-        s.follow.forEach(function(id) {
-            var gd = gd_of(id);
-            if (gd && gd._fullLayout) { Plotly.relayout(gd, {'xaxis.range': s.range}); }
-        });
-    }
-    return {n: s.n, failed: failed};
+    return out;
 }"""
 
 #: Traces a strip chart draws unless the operator picks others: each SVG trace costs the
@@ -343,13 +382,14 @@ def _chart(state, window_s, title, names, unit, **kw):
 
 @dataclass(frozen=True)
 class ChartUpdate:
-    """What one strip chart needs: a full ``figure`` or an ``extend`` (Dash ``extendData``:
-    ``[{"x": [...], "y": [...]}, trace indices, max points]``), or neither when nothing new
-    is complete; ``have`` is what the browser holds afterwards (layout signature and the
-    last bin sent per trace), handed back at the next update."""
+    """What one strip chart needs: a full ``figure`` (its ``layout.meta["lco"]`` says what
+    it holds) or an ``extend`` (``{"fid", "names", "after", "from", "to", "x", "y", "max",
+    "bin_s"}``: the new complete bins per trace, for the figure ``fid``), or neither when
+    nothing new is complete; ``have`` is what the browser holds once it applied this
+    (``{"fid", "sig", "bins"}``), the form in which it reports its holdings back."""
 
     figure: dict | None
-    extend: list | None
+    extend: dict | None
     have: dict
 
 
@@ -377,12 +417,16 @@ def _max_points(window_s: float) -> int:
 
 
 def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float,
-                 have: dict | None = None, **kw) -> ChartUpdate:
+                 have: dict | None = None, fid: int | str = 0, **kw) -> ChartUpdate:
     """One strip chart as a full figure, or as the min/max bins completed since ``have``.
 
-    Bins are fixed in time (:func:`~.figures.minmax_bins`) and only complete bins are sent,
-    so the streamed points are exactly those a full redraw would draw. A redraw is sent when
-    the layout changes (window, channels, band, gaps or marks in view, time going back).
+    ``have`` is what the browser reports it holds (``{"fid", "sig", "bins"}``: the figure
+    it extends, its layout signature, the last bin per trace); the browser is the authority,
+    so a bin that did not reach it is sent again, never skipped. Bins are fixed in time
+    (:func:`~.figures.minmax_bins`) and only complete bins are sent, so the streamed points
+    are exactly those a full redraw would draw. A redraw (figure id ``fid``) is sent when
+    the layout changes (window, channels, band, gaps or marks in view, time going back) or
+    the browser holds nothing this chart can extend.
     """
     names = list(names)
     t_end = state.latest_ns
@@ -391,38 +435,80 @@ def stream_chart(state: LiveState, title: str, names, unit: str, window_s: float
     if t_end is None:
         fig = fg.strip_chart(title, [(ch, [], []) for ch in names], t_end_ns=None,
                              window_s=window_s, unit=unit, max_points=None, **kw)
-        return ChartUpdate(fig, None, {"sig": None, "bins": {}})
+        fig["layout"]["meta"] = {"lco": {"fid": fid, "sig": None, "names": names, "bins": {}}}
+        return ChartUpdate(fig, None, {"fid": fid, "sig": None, "bins": {}})
     left = t_end - window_ns
     gaps = [g for g in state.gaps() if g[1] >= left]
     marks = [m for m in state.marks if m.t_ns >= left]
     sig = repr((state.epoch, window_s, names, kw, gaps, [(m.t_ns, m.label) for m in marks]))
     first = left // bin_ns
     bins = dict((have or {}).get("bins") or {})
-    stream = have is not None and have.get("sig") == sig and set(bins) == set(names)
-    xs, ys, traces = [], [], []
+    stream = have is not None and have.get("sig") == sig and set(names) <= set(bins)
+    held = {ch: int(bins[ch]) for ch in names} if stream else {}
+    xs, ys, froms, tos, traces = [], [], [], [], []
     for ch in names:
         # a channel more than a window behind (a group that stalled) goes on from the
-        # window's start, after a NaN that breaks its line: the others keep streaming
-        after = max(bins[ch], first - 1) if stream else first - 1
+        # window's start (the browser breaks its line there): the others keep streaming
+        after = max(held[ch], first - 1) if stream else first - 1
         t, y = state.series(ch, since_ns=(after + 1) * bin_ns)
         last = after if len(t) == 0 else max(after, int(t[-1] // bin_ns) - 1)
         td, yd = fg.minmax_bins(t, y, bin_ns, after + 1, last)
-        if stream and after > bins[ch] and len(td):
-            td = np.concatenate([[td[0] - 1], td])
-            yd = np.concatenate([[np.nan], yd])
         bins[ch] = last
+        froms.append(after + 1)
+        tos.append(last)
         xs.append(np.round(td / 1e9, 4))
         ys.append(yd)
         traces.append((ch, td, yd))
-    have = {"sig": sig, "bins": bins}
+    out_have = {"fid": fid if not stream else have.get("fid"), "sig": sig,
+                "bins": {ch: bins[ch] for ch in names}}
     if not stream:
         fig = fg.strip_chart(title, traces, t_end_ns=t_end, window_s=window_s, unit=unit,
                              gaps=gaps, marks=marks, max_points=None, **kw)
-        return ChartUpdate(fig, None, have)
+        fig["layout"]["meta"] = {"lco": {"fid": fid, "sig": sig, "names": names,
+                                         "bins": out_have["bins"]}}
+        return ChartUpdate(fig, None, out_have)
     if not any(len(x) for x in xs):
-        return ChartUpdate(None, None, have)
-    return ChartUpdate(None, [{"x": xs, "y": ys}, list(range(len(names))),
-                              _max_points(window_s)], have)
+        return ChartUpdate(None, None, out_have)
+    return ChartUpdate(None, {"fid": have.get("fid"), "names": names,
+                              "after": [held[ch] for ch in names], "from": froms, "to": tos,
+                              "x": xs, "y": ys, "max": _max_points(window_s),
+                              "bin_s": bin_ns / 1e9}, out_have)
+
+
+def apply_stream(held: dict, figure: dict | None, extend: dict | None) -> dict:
+    """What the browser does with one chart's update (the reference of ``_STREAM_JS``, for
+    tests): ``held`` is ``{"fid", "sig", "names", "bins", "x", "y"}`` (the traces it draws)
+    and is returned updated, with ``"hole"`` set when bins it never got were skipped (the
+    line is broken there with a NaN and the chart is redrawn at the next update)."""
+    if figure is not None:
+        meta = figure["layout"]["meta"]["lco"]
+        n = len(meta["names"])
+        return {"fid": meta["fid"], "sig": meta["sig"], "names": list(meta["names"]),
+                "bins": dict(meta["bins"]), "hole": False,
+                "x": [list(d["x"]) for d in figure["data"][:n]],
+                "y": [list(d["y"]) for d in figure["data"][:n]]}
+    held = dict(held, hole=False)
+    if extend is None or extend["fid"] != held["fid"]:
+        return held
+    held["x"], held["y"], held["bins"] = list(held["x"]), list(held["y"]), dict(held["bins"])
+    for k, nm in enumerate(extend["names"]):
+        j = held["names"].index(nm)
+        have, frm, to = held["bins"][nm], extend["from"][k], extend["to"][k]
+        x, y = list(extend["x"][k]), list(extend["y"][k])
+        if to <= have:
+            continue
+        if frm <= have:  # overlap: drop the bins it holds already
+            edge = (have + 1) * extend["bin_s"]
+            cut = next((i for i, v in enumerate(x) if v >= edge - 1e-6), len(x))
+            x, y = x[cut:], y[cut:]
+        elif frm > have + 1:  # a stretch it never got: break the line, redraw later
+            if x:
+                x, y = [x[0]] + x, [float("nan")] + y
+            held["hole"] = held["hole"] or extend["after"][k] != have
+        held["x"][j] = (held["x"][j] + x)[-extend["max"]:]
+        held["y"][j] = (held["y"][j] + y)[-extend["max"]:]
+        held["bins"][nm] = to
+    return held
 
 
 def shown_channels(all_names, picked=None) -> list[str]:
@@ -435,7 +521,7 @@ def shown_channels(all_names, picked=None) -> list[str]:
 
 def render_fast(state: LiveState, window_s: float, registry,
                 have: dict | None = None, now_s: float | None = None,
-                shown: dict | None = None) -> FastRender:
+                shown: dict | None = None, fid: int | str = 0) -> FastRender:
     """Strip charts of FAST_CHARTS (full, or streamed from what the browser ``have``s: chart
     id -> :attr:`ChartUpdate.have`), guidance, alarm and link health (``now_s``: the
     monitor's ``time.monotonic()``, for the age of the latest data): a pure function of its
@@ -461,7 +547,8 @@ def render_fast(state: LiveState, window_s: float, registry,
         title = titles[cid] + (f" ({len(names)} of {len(every)} shown)"
                                if len(names) < len(every) else "")
         charts.append(stream_chart(state, title, names, "N·m" if cid == "hm" else "g",
-                                   window_s, have.get(cid), **(hm_kw if cid == "hm" else {})))
+                                   window_s, have.get(cid), fid=f"{fid}.{cid}",
+                                   **(hm_kw if cid == "hm" else {})))
     charts = tuple(charts)
     t_end = state.latest_ns
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
