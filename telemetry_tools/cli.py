@@ -255,7 +255,7 @@ def _cmd_monitor(args) -> int:
         if control is not None:
             control.hold_at_end = True  # the end of a replay waits for a seek (or Ctrl-C)
         _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry,
-                                           replay=control),
+                                           replay=control, limits=_limits(args.limit)),
                                  host=host or "127.0.0.1", port=int(port))
         print(f"dashboard: {url}", flush=True)
     if args.rerun:
@@ -310,6 +310,23 @@ def _cmd_scenarios(args) -> int:
     for name, desc in builtin_scenarios().items():
         print(f"{name:<26} {desc}")
     return 0
+
+
+def _limits(items) -> dict:
+    """``--limit CHART=HIGH`` (+-HIGH) or ``CHART=LOW:HIGH`` -> {chart: (low, high)}."""
+    out = {}
+    for item in items or ():
+        chart, sep, value = item.partition("=")
+        try:
+            lo, _, hi = value.partition(":")
+            out[chart.strip()] = (float(lo), float(hi)) if hi else (-abs(float(lo)),
+                                                                     abs(float(lo)))
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise LcoError(f"--limit {item!r}: write CHART=HIGH (for +-HIGH) or "
+                           f"CHART=LOW:HIGH, CHART one of hm, surface, airframe, nz")
+    return out
 
 
 def _listen_address(text: str) -> tuple[str, int]:
@@ -408,6 +425,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dashboard", default="127.0.0.1:8050", metavar="[HOST:]PORT",
                    help="where the dashboard is served (default 127.0.0.1:8050)")
     s.add_argument("--headless", action="store_true", help="no dashboard")
+    s.add_argument("--limit", action="append", metavar="CHART=[LOW:]HIGH",
+                   help="a limit line on a strip chart (hm in N·m; surface, airframe, nz in "
+                   "g), e.g. --limit hm=15000 --limit nz=-3:8; repeat for each chart")
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration")
     s.add_argument("--quiet", action="store_true", help="no event lines, only the summary")
     s.set_defaults(func=_cmd_monitor)

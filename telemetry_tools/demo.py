@@ -93,6 +93,11 @@ def run_gvt_demo(duration_s: float | None = None, speed: float = 20.0,
 #: between the ground run and take-off: 20 s of data time in scenario (b)).
 DEMO_GAP_WAIT_S = 2.0
 
+#: The demo's limit lines (an example test card): the hinge moment's limit load (the
+#: near-zero band is 2 % of it), the surface accelerometers' range and a trainer's
+#: load-factor envelope.
+DEMO_LIMITS = {"hm": (-20000.0, 20000.0), "surface": (-10.0, 10.0), "nz": (-3.0, 8.0)}
+
 #: What the demo prints as it happens (the rest is in the dashboard and the recording).
 _SHOWN = {"zero_offset", "zero_band_enter", "zero_crossing", "zero_band_exit", "lco_onset",
           "lco_end", "link", "data_gap", "test_point", "note"}
@@ -136,7 +141,8 @@ def run_demo(*, headless: bool = False, duration_s: float | None = None, speed: 
         state = LiveState()
         sinks.append(state)
         h, _, p = dashboard.rpartition(":")
-        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry),
+        _, url = serve_dashboard(build_app(state, registry_of=lambda: src.registry,
+                                           limits=DEMO_LIMITS),
                                  host=h or "127.0.0.1", port=int(p))
         print(f"dashboard: {url}  (open it in a browser)", flush=True)
     stop = threading.Event()    # the sender

@@ -44,6 +44,10 @@ class MonitorStatus:
     recording_error: str | None = None
     unrecorded_samples: int = 0
     ended: bool = False  # the source has ended (the monitor's last status)
+    start_utc: str = ""        # UTC of data time 0 (ISO 8601), "" when the source has none
+    start_utc_from: str = ""   # "recording", "packets" or "ground receipt"
+    modal_running: bool = False    # the modal tracker runs on this stream
+    modal_configured: bool = False  # a [modal] configuration was given
 
 
 @dataclass(frozen=True)

@@ -240,6 +240,15 @@ class McapRecorder:
             self._n_events += 1
             self._mark_pending()
 
+    def update_metadata(self, metadata: FlightMetadata) -> None:
+        """Record new flight metadata (a later record replaces an earlier one on reading):
+        a live recorder learns the start time only when the first data arrives."""
+        with self._lock:
+            self._check_open()
+            self._writer.add_metadata(_META_FLIGHT, _with_crc(metadata.to_dict()))
+            self.metadata = metadata
+            self._mark_pending()
+
     def tick(self) -> bool:
         """Flush if the oldest unflushed data is older than ``flush_interval_s``.
 

@@ -25,12 +25,26 @@ from .events import Event, EventKind, Severity
 from .pipeline import Pipeline, PipelineConfig
 
 __all__ = ["Sink", "QueuedSink", "Monitor", "MonitorReport", "LIVE_HOLD_S", "open_source",
+           "link_delay_excess",
            "stream_scenario", "send_all", "RerunSink", "ConsolePulse"]
 
 #: How long a live event waits for another telemetry group's values. Longer than the slow
 #: group's packets (0.1 s from ``SimulatorSource``, up to 1 s from a real encoder), so that
 #: events carry their flight condition; an LCO alarm waits only for the fast group.
 LIVE_HOLD_S = 2.0
+
+
+def link_delay_excess(pairs: np.ndarray) -> np.ndarray:
+    """Link delay of each block above the smallest, from ``(arrival wall s, data end s)``
+    rows: arrival minus data time at the stream's own pace (a replay at 8x, a sender at
+    4x: the pace is the data time over the wall time across the rows), less its minimum.
+    The sender and ground clocks are not synchronised, so only the excess is known."""
+    arr, t = pairs[:, 0], pairs[:, 1]
+    span = arr[-1] - arr[0]
+    pace = (t[-1] - t[0]) / span if len(arr) > 1 and span > 0.5 else 1.0
+    pace = pace if pace > 0 else 1.0
+    lag = arr - t / pace
+    return lag - lag.min()
 
 
 class Sink(Protocol):
@@ -232,6 +246,11 @@ class Monitor:
         self.n_seeks = 0
         if hasattr(source, "on_seek"):
             source.on_seek = self._on_seek
+        meta = getattr(source, "metadata", None)
+        #: UTC of data time 0 (ISO 8601): from the source's metadata, else for a live link
+        #: the packets' own epoch times or the ground's receipt of the first data.
+        self.start_utc: str = getattr(meta, "start_utc", "") or ""
+        self.start_utc_from = "recording" if self.start_utc else ""
 
     @property
     def sink_drops(self) -> dict[str, tuple[int, int]]:
@@ -321,17 +340,38 @@ class Monitor:
         t = p.context.now_ns if p is not None else None
         delay = p95 = 0.0
         for d in self._delays.values():
-            excess = np.asarray(d) - min(d)
+            excess = link_delay_excess(np.asarray(d))
             delay = max(delay, float(excess[-1]))
             p95 = max(p95, float(np.percentile(excess, 95)))
         rec = self.recorder
         return MonitorStatus(t or 0, guidance, modal, getattr(self.source, "stats", None),
                              self.n_blocks, self.n_samples, self.sink_drops, arrival_wall_s,
                              delay, p95, getattr(rec, "error", None),
-                             getattr(rec, "n_unrecorded_samples", 0), ended)
+                             getattr(rec, "n_unrecorded_samples", 0), ended, self.start_utc,
+                             self.start_utc_from, p is not None and p.modal is not None,
+                             self.config is not None and self.config.modal is not None)
+
+    def _learn_start_utc(self, block: Block) -> None:
+        """A live link's first block gives the time of day: packets stamped in epoch ns
+        (a time-code-fed encoder) are UTC already; else the ground's receipt time, less
+        the data time (the link delay, a few ms, is not taken off)."""
+        import datetime
+
+        from .metadata import format_utc
+
+        if block.t0_ns > 10**18:  # after 2001-09-09 in epoch ns: the encoder's own UTC
+            self.start_utc, self.start_utc_from = "1970-01-01T00:00:00.000Z", "packets"
+        else:
+            now = datetime.datetime.now(datetime.timezone.utc)
+            self.start_utc = format_utc(now - datetime.timedelta(microseconds=block.end_ns / 1e3))
+            self.start_utc_from = "ground receipt"
+        if self.recorder is not None and hasattr(self.recorder, "set_start_utc"):
+            self.recorder.set_start_utc(self.start_utc)
 
     def _ingest(self, block: Block, arrival: float) -> None:
         """One block: recorded, detected, handed to the sinks."""
+        if not self.start_utc and self.n_blocks == 0 and hasattr(self.source, "receiver"):
+            self._learn_start_utc(block)
         self._last_arrival = arrival
         delays = self._delays.setdefault(block.group, deque(maxlen=self.delay_window))
         last = self._last_end.get(block.group)
@@ -340,7 +380,7 @@ class Monitor:
             # data time has another offset from here; the delay is measured on data that
             # was sent, not across the pause
             delays.clear()
-        delays.append(arrival - block.end_ns / 1e9)
+        delays.append((arrival, block.end_ns / 1e9))
         if self.recorder is not None:
             self.recorder.record(block)
             self._check_recording(block.t0_ns)

@@ -63,6 +63,7 @@ def describe_recording(rec: Recording, *, stats: bool = True, as_dict: bool = Fa
                      + (f", source {m.source}" if m.source else ""))
         if m.description:
             lines.append(f"  {m.description}")
+    lines.append("  " + _time_of_day(rec))
     for name, gd in d["groups"].items():
         g = groups[name]
         lines.append(f"  group {name}: {g.rate_hz:g} Hz, {len(g.channels)} channels, "
@@ -85,3 +86,17 @@ def describe_recording(rec: Recording, *, stats: bool = True, as_dict: bool = Fa
                                                       sorted(d["events"].items())) + ")"
                                        if n_ev else ""))
     return "\n".join(lines)
+
+
+def _time_of_day(rec) -> str:
+    """The UTC span of the recording where it has a start time, else why not."""
+    from .metadata import format_utc
+
+    groups = rec.groups.values()
+    if rec.metadata is None or not rec.metadata.start_utc:
+        return "time of day: not in the recording (no start_utc: data times only)"
+    t0 = min((g.t_start_ns for g in groups), default=0)
+    t1 = max((g.t_end_ns for g in groups), default=0)
+    a, b = rec.metadata.utc_at(t0), rec.metadata.utc_at(t1)
+    return (f"time of day: UTC {format_utc(a)} .. {b.strftime('%H:%M:%S.%f')[:-3]} "
+            f"(start_utc {rec.metadata.start_utc} is t = 0)")

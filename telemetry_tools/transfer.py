@@ -71,6 +71,7 @@ class LinkRecorder:
                  metadata: FlightMetadata | None = None, receiver: UdpReceiver | None = None,
                  coalesce_s: float = 0.2):
         self.output = str(output)
+        self.metadata = metadata
         self._rx = receiver
         self._rec = McapRecorder(output, registry=registry.copy() if registry is not None
                                  else ChannelRegistry(), metadata=metadata, coalesce_s=coalesce_s)
@@ -172,6 +173,20 @@ class LinkRecorder:
             self.n_unrecorded_events += 1
             return
         self.n_events += 1
+
+    def set_start_utc(self, start_utc: str) -> None:
+        """Record the UTC of data time 0 (learnt from the first data: see
+        :attr:`Monitor.start_utc`)."""
+        import dataclasses
+        from pathlib import Path
+
+        meta = self.metadata or FlightMetadata(Path(self.output).stem, source="monitor")
+        self.metadata = dataclasses.replace(meta, start_utc=start_utc)
+        if self.error is None:
+            try:
+                self._rec.update_metadata(self.metadata)
+            except OSError as exc:
+                self._fail(exc, None)
 
     def tick(self) -> None:
         """Flush what has waited a second (call when no data arrives)."""

@@ -47,7 +47,7 @@ def _browser():
     opts.binary_location = CHROMIUM
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
               "--disable-background-networking", "--disable-component-update",
-              "--disable-sync", "--no-first-run", "--window-size=1400,2600"):
+              "--disable-sync", "--no-first-run", "--window-size=1920,1080"):
         opts.add_argument(a)
     return webdriver.Chrome(service=Service(DRIVER), options=opts)
 
@@ -127,6 +127,7 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
                 drv.save_screenshot(str(ARTIFACTS / "dashboard_b_lco_alarm.png"))
             points.append((*_counts(u), *_hm_point(drv)))
             time.sleep(0.2)
+        seen["clock"] = _text(drv, "clock")  # the time of day of a live link
         drv.save_screenshot(str(ARTIFACTS / "dashboard_b_end.png"))
         return seen, updates, points
 
@@ -144,6 +145,7 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
     assert streamed, points
     assert "zero" in seen and "alarm" in seen, seen
     assert seen["zero"] <= seen["alarm"]                     # ZERO LOAD, then the alarm
+    assert seen["clock"].startswith("UTC ") and "(ground receipt)" in seen["clock"]
 
 
 _TRACES_JS = """
@@ -330,3 +332,93 @@ def test_replay_pause_speed_and_seek_from_the_browser():
         th.join(30)
     assert mon.n_seeks == 1
     assert any("replay seek to t = 10.0 s" in e.message for e in mon.events)
+
+
+_RECTS_JS = """
+var out = {inner: window.innerHeight, width: window.innerWidth};
+['alarm', 'guidance', 'hm', 'surface', 'airframe', 'nz', 'events', 'clock'].forEach(
+    function(id) { var el = document.getElementById(id);
+                   if (el) { var r = el.getBoundingClientRect();
+                             out[id] = [r.top, r.bottom, r.left, r.right]; } });
+return out;"""
+
+
+def test_main_view_fits_a_1920x1080_screen_and_the_panels_say_why_they_are_empty():
+    """Issue 10 row 9: the page was 2 584 px tall at 1600 px (three charts a screen), the
+    modal panels empty with dummy axes, Mach autoscaled to 0.598-0.602, the event table
+    out of time order and uncoloured, the replay slider stuck at 0, no limit lines and no
+    time of day."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from telemetry_tools.dashboard import build_app, serve_dashboard
+    from telemetry_tools.live_state import LiveState
+    from telemetry_tools.monitor import Monitor, open_source
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    flight = Path(__file__).resolve().parents[1] / "sample_flights" / "sim_b_lco.mcap"
+    src = open_source(f"replay:{flight}", speed=8.0)
+    ctl = src.control
+    state = LiveState()
+    http = _free_tcp_port()
+    serve_dashboard(build_app(state, registry_of=lambda: src.registry, replay=ctl,
+                              limits={"surface": (-10.0, 10.0), "nz": (-3.0, 8.0)}), port=http)
+    stop = threading.Event()
+    th = threading.Thread(target=Monitor(src, sinks=[state]).run, kwargs={"stop": stop},
+                          daemon=True)
+    th.start()
+    drv = _browser()
+    try:
+        drv.set_window_size(1920, 1080)
+        drv.get(f"http://127.0.0.1:{http}/")
+        wait = WebDriverWait(drv, 180)
+        wait.until(lambda d: "KNOCK IT OFF" in _text(d, "alarm"))
+        wait.until(lambda d: len(d.find_elements("css selector", "#events tr")) > 5)
+        time.sleep(2.0)  # a slow update after the alarm (events, panels, slider)
+        drv.save_screenshot(str(ARTIFACTS / "dashboard_1920x1080.png"))
+        rects = drv.execute_script(_RECTS_JS)
+        # the main view (alarm, guidance, hinge moment, accelerations, events) on screen
+        for el in ("alarm", "guidance", "hm", "surface", "airframe", "events"):
+            assert rects[el][1] <= rects["inner"] + 1, (el, rects)
+        assert rects["events"][2] > rects["hm"][3] - 5  # the log beside the charts
+        body = drv.find_element("tag name", "body").text
+        assert "modal tracking is off" in body               # an empty panel says why
+        assert "no UTC in the source" in _text(drv, "clock")  # the sample has no start time
+        mach = drv.execute_script("var g = document.querySelector('#mach .js-plotly-plot');"
+                                  "return g._fullLayout.yaxis.range;")
+        assert mach[1] - mach[0] >= 0.02
+        assert drv.execute_script("var g = document.querySelector('#mach .js-plotly-plot');"
+                                  "return g._fullLayout.yaxis.title.text;") == "Mach number"
+        surf = drv.execute_script("var g = document.querySelector('#surface .js-plotly-plot');"
+                                  "return [g.layout.title.text, g.layout.shapes.filter("
+                                  "function(s) { return s.line && s.line.color == '#dc3545'; })"
+                                  ".map(function(s) { return s.y0; })];")
+        assert "limits -10 / 10 g" in surf[0] and sorted(surf[1]) == [-10.0, 10.0]
+        # events newest first, coloured by severity, the message whole
+        rows = drv.execute_script(
+            "var col = function(r, id) { return r.querySelector('td[data-dash-column=\"' + id"
+            " + '\"]'); };"
+            "return Array.from(document.querySelectorAll('#events tr')).map(function(r) {"
+            " var t = col(r, 't_s'), s = col(r, 'severity'), m = col(r, 'message');"
+            " if (!(t && s && m)) return null;"
+            " return [t.innerText, s.innerText, getComputedStyle(s).backgroundColor,"
+            " m.innerText]; }).filter(function(r) { return r; });")
+        t = [float(r[0]) for r in rows]
+        assert t == sorted(t, reverse=True) and len(t) > 5
+        colours = {r[1]: r[2] for r in rows}
+        assert colours.get("WARNING") == "rgb(248, 215, 218)", colours
+        assert colours.get("INFO") != colours.get("WARNING")
+        onset = next(r for r in rows if r[1] == "WARNING" and "KNOCK IT OFF" in r[3])
+        assert onset[3].endswith("near-zero band")  # not cut
+        # the replay slider follows the replay
+        wait.until(lambda d: float(d.find_element(
+            "css selector", "#replay-slider [role=slider]").get_attribute("aria-valuenow")
+            or 0) > 20)
+        pos = ctl.position_ns / 1e9
+        val = float(drv.find_element("css selector", "#replay-slider [role=slider]")
+                    .get_attribute("aria-valuenow"))
+        assert abs(val - pos) < 10 and ctl.status().n_seeks == 0  # followed, no seek
+    finally:
+        drv.quit()
+        stop.set()
+        ctl.stop()
+        th.join(30)

@@ -393,3 +393,19 @@ def test_link_delay_is_measured_on_data_that_was_sent_not_across_a_pause():
     st = mon.status()
     # before the fix the floor came from after the skip: every earlier block was 10 s late
     assert st.delay_p95_s < 1.0 and st.delay_s < 1.0
+
+
+def test_link_delay_excess_at_the_streams_own_pace():
+    """A replay at 8x (data time 8 times faster than the wall clock) has no link delay; a
+    block 50 ms late has 50 ms. Without the pace the 8x replay read +45 s at its 95th
+    percentile."""
+    from telemetry_tools.monitor import link_delay_excess
+
+    rng = np.random.default_rng(3)
+    arr = np.arange(400) * 0.0125 + 100.0              # a block every 12.5 ms of wall time
+    t = np.arange(400) * 0.1                           # 100 ms of data each: 8x
+    jitter = rng.uniform(0, 0.002, 400)
+    jitter[200] += 0.050
+    ex = link_delay_excess(np.column_stack([arr + jitter, t]))
+    assert ex[200] == pytest.approx(0.050, abs=0.003)
+    assert np.percentile(ex, 95) < 0.004

@@ -7,7 +7,7 @@ import itertools
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from ..detector_base import FLIGHT_KEYS
 from ..live_state import LiveState
 from ..sources import ReplayControl
 from . import figures as fg
+from ._layout import CHART_HEIGHTS, EVENT_COLUMNS, MAX_TRACES, page
 
 __all__ = ["build_app", "render", "render_fast", "render_slow", "stream_chart",
            "replay_panel", "replay_text", "seek_replay", "shown_channels", "MAX_TRACES",
@@ -79,11 +80,17 @@ def replay_panel(replay) -> html.Div:
                            "margin": "4px 0"} if replay is not None else {"display": "none"})
 
 
-def seek_replay(replay, control_id: str, *, to_s=None, slider_s=None) -> int | None:
+def seek_replay(replay, control_id: str, *, to_s=None, slider_s=None,
+                followed_s=None) -> int | None:
     """What the seek controls do: ``replay-seek-to`` / ``replay-slider`` go to a time in s,
     ``replay-back`` / ``replay-fwd`` jump 10 s from the current position. Returns the
-    target (ns, clamped to the recording), or None when there is nothing to do."""
+    target (ns, clamped to the recording), or None when there is nothing to do: also for
+    the slider at ``followed_s``, the value the dashboard itself gave it to follow the
+    replay (that is not the operator seeking)."""
     pos = replay.status().position_ns or replay.start_ns or 0
+    if control_id == "replay-slider" and slider_s is not None and followed_s is not None \
+            and abs(float(slider_s) - float(followed_s)) < 1e-6:
+        return None
     target = {"replay-seek-to": None if to_s is None else int(float(to_s) * 1e9),
               "replay-slider": None if slider_s is None else int(float(slider_s) * 1e9),
               "replay-back": pos - 10_000_000_000,
@@ -103,71 +110,28 @@ def replay_text(st) -> str:
 
 
 def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO monitor",
-              update_ms: int = 200, slow_ms: int = 1000, replay=None) -> dash.Dash:
+              update_ms: int = 200, slow_ms: int = 1000, replay=None,
+              limits: dict | None = None) -> dash.Dash:
     """The dashboard over ``state``; ``registry_of()`` gives the channel registry once the
     stream is known (UDP channels are learnt from the sender). ``replay``: the
     :class:`~telemetry_tools.sources.ReplayControl` of a replayed source (adds pause, speed
-    and seek)."""
+    and seek). ``limits``: limit lines per strip chart (``"hm"`` in N·m, ``"surface"``,
+    ``"airframe"``, ``"nz"`` in g) as ``(low, high)``."""
     app = dash.Dash(__name__, title=title, update_title=None)
-    graph = {"config": {"displaylogo": False}}
-    app.layout = html.Div([
-        replay_panel(replay),
-        html.Div([
-            html.Div(id="alarm", style={"display": "none"}),
-            html.Button("Acknowledge", id="ack", n_clicks=0, style={"marginLeft": "8px"}),
-        ], style={"display": "flex", "alignItems": "center", "minHeight": "10px"}),
-        html.Div(id="guidance", style={"fontSize": "20px", "padding": "8px", "color": "white",
-                                        "background": "#6c757d", "borderRadius": "4px",
-                                        "margin": "6px 0"}),
-        html.Div([html.Span(id="link"), html.Span(" | updates: "), html.Span("0", id="updates")],
-                 style={"fontSize": "12px", "color": "#555"}),
-        html.Div([
-            html.Label("window"),
-            dcc.Dropdown(id="window", options=[{"label": f"{w} s", "value": w}
-                                               for w in (10, 30, 60, 120)],
-                         value=30, clearable=False, style={"width": "100px"}),
-            dcc.Input(id="mark-label", placeholder="test point", debounce=True,
-                      style={"marginLeft": "20px"}),
-            html.Button("Mark test point", id="mark", n_clicks=0),
-        ], style={"display": "flex", "gap": "8px", "alignItems": "center"}),
-        *[html.Div([dcc.Dropdown(id=f"{cid}-channels", multi=True, options=[],
-                                 placeholder=f"channels shown (default: the first {MAX_TRACES})",
-                                 style={"fontSize": "12px"}),
-                    dcc.Graph(id=cid, **graph)]) for cid in FAST_CHARTS],
-        html.Div([dcc.Graph(id="mach", **graph, style={"flex": 1}),
-                  dcc.Graph(id="cas", **graph, style={"flex": 1}),
-                  dcc.Graph(id="altitude", **graph, style={"flex": 1})],
-                 style={"display": "flex"}),
-        dcc.Graph(id="spectrogram", **graph),
-        dcc.Graph(id="modal-time", **graph),
-        html.Div([dcc.Graph(id="modal-nz", **graph, style={"flex": 1}),
-                  dcc.Graph(id="modal-hm", **graph, style={"flex": 1})],
-                 style={"display": "flex"}),
-        html.H4("Events"),
-        dash_table.DataTable(id="events", columns=[{"name": c, "id": c} for c in
-                                                   ("t_s", "severity", "kind", "channels",
-                                                    "message")],
-                             filter_action="native", sort_action="native", page_size=12,
-                             export_format="csv", style_cell={"textAlign": "left",
-                                                              "fontSize": "12px"}),
-        dcc.Interval(id="tick", interval=update_ms),
-        dcc.Interval(id="tick-slow", interval=slow_ms),
-        # what this browser holds (see _update): each update sends only what it lacks
-        dcc.Store(id="seen", data={}),
-        # new min/max bins for the strip charts, applied in the browser (_STREAM_JS)
-        dcc.Store(id="stream"), dcc.Store(id="stream-done"),
-        dcc.Store(id="seen-slow", data=[-1, None]),
-        # one request in flight per part: a tick while the last one is out is skipped, so
-        # no response is ever overtaken (and dropped) by a newer one
-        dcc.Store(id="go", data=0), dcc.Store(id="busy", data=False),
-        dcc.Store(id="go-slow", data=0), dcc.Store(id="busy-slow", data=False),
-    ], style={"fontFamily": "sans-serif", "margin": "8px"})
+    limits = _check_limits(limits)
+    # one request in flight per part: a tick while the last one is out is skipped, so
+    # no response is ever overtaken (and dropped) by a newer one
+    busy = [dcc.Store(id="go", data=0), dcc.Store(id="busy", data=False),
+            dcc.Store(id="go-slow", data=0), dcc.Store(id="busy-slow", data=False)]
+    app.layout = page(replay_panel(replay), FAST_CHARTS, SLOW_CHARTS, update_ms=update_ms,
+                      slow_ms=slow_ms, busy_stores=busy)
 
     # one render per state version, shared by every request (browsers, overlapping ticks):
     # requests that pile up while the monitor is busy must not each render again
     cache: dict = {}
     lock = threading.Lock()
     figure_ids = itertools.count(1)  # each full strip-chart figure gets its own id
+    followed: dict = {}  # the value the slider was last given to follow the replay
 
     def cached(part, version, window_s, fn):
         with lock:
@@ -183,7 +147,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                      Output("guidance", "children"), Output("guidance", "style"),
                      Output("alarm", "children"), Output("alarm", "style"),
                      Output("link", "children"), Output("updates", "children"),
-                     Output("replay-status", "children"),
+                     Output("replay-status", "children"), Output("clock", "children"),
                      Output("seen", "data"), Output("busy", "data", allow_duplicate=True)],
                   Input("go", "data"), State("window", "value"), State("seen", "data"),
                   State("stream-done", "data"),
@@ -206,19 +170,21 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
             # nothing new; the link line still ages (a stale link must show)
             link = fg.link_view(state.latest_status, time.monotonic())
             return ([dash.no_update] * (len(FAST_CHARTS) + 5)
-                    + [link, dash.no_update, r_text, dash.no_update, False])
+                    + [link, dash.no_update, r_text, dash.no_update, dash.no_update, False])
         have = {cid: h for cid, h in (applied.get("charts") or {}).items() if cid not in holes}
         f = render_fast(state, window_s, registry_of(), have, time.monotonic(), shown,
-                        fid=next(figure_ids))
+                        fid=next(figure_ids), limits=limits)
         n_upd = seen.get("n", 0) + 1
         n_full = seen.get("full", 0) + sum(c.figure is not None for c in f.charts)
         nu = dash.no_update
         stream = {"n": n_upd, "range": f.x_range_s, "ids": list(FAST_CHARTS),
+                  "yrange": f.y_ranges,
                   "extend": {cid: c.extend for cid, c in zip(FAST_CHARTS, f.charts)
                              if c.extend is not None}}
         return ([nu if c.figure is None else c.figure for c in f.charts]
                 + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
                    f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)", r_text,
+                   fg.clock_text(state.latest_status, state.latest_ns),
                    {"v": version, "w": window_s, "p": picked, "n": n_upd, "full": n_full},
                    False])
 
@@ -226,20 +192,32 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                             prevent_initial_call=True)
 
     @app.callback([Output(i, "figure") for i in SLOW_CHARTS]
-                  + [Output("events", "data"), Output("seen-slow", "data"),
+                  + [Output("events", "data"), Output("events", "tooltip_data"),
+                     Output("events", "columns"), Output("seen-slow", "data"),
                      Output("busy-slow", "data", allow_duplicate=True)]
-                  + [Output(f"{cid}-channels", "options") for cid in FAST_CHARTS],
+                  + [Output(f"{cid}-channels", "options") for cid in FAST_CHARTS]
+                  + [Output("replay-slider", "value")],
                   Input("go-slow", "data"), State("window", "value"),
                   State("seen-slow", "data"), prevent_initial_call=True)
     def _update_slow(_n, window_s, seen):
         version = state.version
+        # the replay slider follows the position (its own seek ignores this: see _seek)
+        pos = replay.status().position_ns if replay is not None else None
+        slider = dash.no_update if pos is None else round(pos / 1e9, 1)
+        if pos is not None:
+            followed["s"] = slider
         if seen and seen[0] == version and seen[1] == window_s:
-            return [dash.no_update] * (len(SLOW_CHARTS) + 2) + [False] + [dash.no_update] * len(
-                FAST_CHARTS)
+            return [dash.no_update] * (len(SLOW_CHARTS) + 4) + [False] + [dash.no_update] * len(
+                FAST_CHARTS) + [slider]
         chans = panel_channels(state.channels(), registry_of())
         options = [[{"label": c, "value": c} for c in chans[_PANEL[cid]]] for cid in FAST_CHARTS]
-        return (cached("slow", version, window_s, render_slow)
-                + [[version, window_s], False] + options)
+        out = cached("slow", version, window_s, render_slow)
+        rows = out[-1]
+        tips = [{"channels": {"value": r["all_channels"], "type": "text"}} for r in rows]
+        st = state.latest_status
+        cols = [{"name": c, "id": c} for c in EVENT_COLUMNS
+                if c != "utc" or (st is not None and st.start_utc)]
+        return out + [tips, cols, [version, window_s], False] + options + [slider]
 
     for tick, go, busy in (("tick", "go", "busy"), ("tick-slow", "go-slow", "busy-slow")):
         app.clientside_callback(
@@ -272,7 +250,8 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                        Input("replay-back", "n_clicks"), Input("replay-fwd", "n_clicks")],
                       prevent_initial_call=True)
         def _seek(to_s, slider_s, _b, _f):
-            seek_replay(replay, dash.ctx.triggered_id, to_s=to_s, slider_s=slider_s)
+            seek_replay(replay, dash.ctx.triggered_id, to_s=to_s, slider_s=slider_s,
+                        followed_s=followed.get("s"))
             return dash.no_update
 
     @app.callback(Output("ack", "n_clicks"), Input("ack", "n_clicks"), prevent_initial_call=True)
@@ -320,6 +299,11 @@ _STREAM_JS = """function(s) {
                            bins: Object.assign({}, meta.bins),
                            lastx: meta.names.map(function(nm, j) { return lastx(gd, j); })};
         }
+        var lay = {};
+        if (s.range) { lay['xaxis.range'] = s.range; }
+        if (s.yrange && s.yrange[id]) {
+            lay['yaxis.range'] = s.yrange[id]; lay['yaxis.autorange'] = false; }
+        var moved = Object.keys(lay).length > 0;
         var e = s.extend[id];
         if (e && e.fid === h.fid) {
             var xs = [], ys = [], idx = [], hole = false;
@@ -342,24 +326,47 @@ _STREAM_JS = """function(s) {
                 h.bins[nm] = e.to[k];
             });
             if (idx.length) {
-                Plotly.update(gd, {x: xs, y: ys}, s.range ? {'xaxis.range': s.range} : {}, idx);
+                Plotly.update(gd, {x: xs, y: ys}, lay, idx);
                 idx.forEach(function(j) { h.lastx[j] = lastx(gd, j); });
-            } else if (s.range) {
-                Plotly.relayout(gd, {'xaxis.range': s.range});
+            } else if (moved) {
+                Plotly.relayout(gd, lay);
             }
             if (hole) { out.holes.push(id); }
-        } else if (s.range && gd._fullLayout) {
-            Plotly.relayout(gd, {'xaxis.range': s.range});
+        } else if (moved && gd._fullLayout) {
+            Plotly.relayout(gd, lay);
         }
         out.charts[id] = {fid: h.fid, sig: h.sig, bins: Object.assign({}, h.bins)};
     });
     return out;
 }"""
 
-#: Traces a strip chart draws unless the operator picks others: each SVG trace costs the
-#: browser about 4 ms per redraw (software rendering), and a chart of 18 overlaid
-#: accelerometers is unreadable anyway.
-MAX_TRACES = 4
+#: Smallest y span of each strip chart (its unit): a steady channel is not drawn as its
+#: noise magnified. The range follows the window's data (a limit line far outside it does
+#: not squash the trace; the limits are in the title).
+Y_FLOORS = {"hm": 100.0, "surface": 0.2, "airframe": 0.1, "nz": 0.5}
+#: What an empty strip chart says.
+_EMPTY_CHART = {"hm": "no hinge-moment channel (quantity hinge_moment) in the stream",
+                "surface": "no surface accelerometer (an acceleration named *surface*)",
+                "airframe": "no airframe accelerometer in the stream",
+                "nz": "no Nz channel (nz_g) in the stream"}
+
+
+def _check_limits(limits) -> dict:
+    """Limit lines per chart: ``{"hm" | "surface" | "airframe" | "nz": (low, high)}``."""
+    from ..errors import ConfigError
+
+    out = {}
+    for cid, lim in (limits or {}).items():
+        if cid not in FAST_CHARTS:
+            raise ConfigError(f"limit for {cid!r}: the charts with limits are "
+                              f"{list(FAST_CHARTS)}")
+        lo, hi = (float(v) for v in lim)
+        if not lo < hi:
+            raise ConfigError(f"limit for {cid!r}: low {lo:g} must be below high {hi:g}")
+        out[cid] = (lo, hi)
+    return out
+
+
 #: Which panel_channels() list each fast chart draws from.
 _PANEL = {"hm": "hinge_moment", "surface": "surface", "airframe": "airframe", "nz": "nz"}
 
@@ -404,6 +411,7 @@ class FastRender:
     alarm_text: str
     alarm_style: dict
     link: str
+    y_ranges: dict = field(default_factory=dict)  # chart id -> [low, high] (a floored range)
 
     @property
     def figures(self) -> list:
@@ -521,7 +529,8 @@ def shown_channels(all_names, picked=None) -> list[str]:
 
 def render_fast(state: LiveState, window_s: float, registry,
                 have: dict | None = None, now_s: float | None = None,
-                shown: dict | None = None, fid: int | str = 0) -> FastRender:
+                shown: dict | None = None, fid: int | str = 0,
+                limits: dict | None = None) -> FastRender:
     """Strip charts of FAST_CHARTS (full, or streamed from what the browser ``have``s: chart
     id -> :attr:`ChartUpdate.have`), guidance, alarm and link health (``now_s``: the
     monitor's ``time.monotonic()``, for the age of the latest data): a pure function of its
@@ -538,19 +547,33 @@ def render_fast(state: LiveState, window_s: float, registry,
         zero, half = float(f"{band[0]:.4g}"), float(f"{band[1]:.4g}")
         hm_kw = {"zero": zero, "band": (zero - half, zero + half)}
     shown = shown or {}
+    limits = limits or {}
     titles = {"hm": "Hinge moment", "surface": "Surface accelerations",
               "airframe": "Airframe accelerations", "nz": "Nz"}
-    charts = []
+    t_end = state.latest_ns
+    charts, y_ranges = [], {}
     for cid in FAST_CHARTS:
         every = chans[_PANEL[cid]]
         names = shown_channels(every, shown.get(cid))
         title = titles[cid] + (f" ({len(names)} of {len(every)} shown)"
                                if len(names) < len(every) else "")
+        kw = dict(hm_kw if cid == "hm" else {}, height=CHART_HEIGHTS[cid],
+                  empty=_EMPTY_CHART[cid])
+        if cid in limits:
+            kw["limits"] = lo, hi = tuple(limits[cid])
+            title += f" | limits {lo:g} / {hi:g} {'N·m' if cid == 'hm' else 'g'}"
+        floor = Y_FLOORS.get(cid)
+        if floor is not None and t_end is not None and names:
+            # a steady channel is not drawn as its noise magnified; the range follows the
+            # window's data (in every update, as the x range does)
+            since = int(t_end - window_s * 1e9)
+            y_ranges[cid] = fg.y_range(np.concatenate(
+                [state.series(ch, since)[1] for ch in names]), floor)
         charts.append(stream_chart(state, title, names, "N·m" if cid == "hm" else "g",
-                                   window_s, have.get(cid), fid=f"{fid}.{cid}",
-                                   **(hm_kw if cid == "hm" else {})))
+                                   window_s, have.get(cid), fid=f"{fid}.{cid}", **kw))
+        if charts[-1].figure is not None and y_ranges.get(cid):
+            charts[-1].figure["layout"]["yaxis"].update(range=y_ranges[cid], autorange=False)
     charts = tuple(charts)
-    t_end = state.latest_ns
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
                                           round(t_end / 1e9, 4)]
     age = (now_s - status.arrival_wall_s) if (status is not None and now_s is not None
@@ -561,15 +584,19 @@ def render_fast(state: LiveState, window_s: float, registry,
                "borderRadius": "4px", "margin": "6px 0"}
     a_style = dict(_BANNER) if av.visible else {"display": "none"}
     return FastRender(charts, x_range, gv.text, g_style, av.text, a_style,
-                      fg.link_view(status, now_s))
+                      fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v})
 
 
 def render_slow(state: LiveState, window_s: float, registry) -> list:
-    """Figures of SLOW_CHARTS and the event-log rows."""
+    """Figures of SLOW_CHARTS and the event-log rows; an empty panel says why."""
     chans = panel_channels(state.channels(), registry)
-    figs = [_chart(state, window_s, "Mach", chans["mach"], "-"),
-            _chart(state, window_s, "CAS", chans["cas"], "kt"),
-            _chart(state, window_s, "Altitude", chans["altitude"], "ft")]
+    status = state.latest_status
+    figs = [_chart(state, window_s, "Mach", chans["mach"], "Mach number", y_floor=0.02,
+                   empty="no Mach channel (mach) in the stream"),
+            _chart(state, window_s, "CAS", chans["cas"], "kt", y_floor=10.0,
+                   empty="no calibrated airspeed channel (cas_kt) in the stream"),
+            _chart(state, window_s, "Altitude", chans["altitude"], "ft", y_floor=200.0,
+                   empty="no altitude channel (altitude_ft) in the stream")]
     t_end = state.latest_ns
     since = None if t_end is None else int(t_end - window_s * 1e9)
     surf = chans["surface"][:1]
@@ -578,20 +605,33 @@ def render_slow(state: LiveState, window_s: float, registry) -> list:
         rate = 1e9 / max(float(t[1] - t[0]), 1.0) if len(t) > 1 else 1.0
         figs.append(fg.spectrogram_figure(t, y, rate, title=f"Spectrogram of {surf[0]}"))
     else:
-        figs.append(fg.spectrogram_figure([0], [0.0], 1.0, title="Spectrogram"))
+        figs.append(fg.spectrogram_figure([0], [0.0], 1.0, title="Spectrogram",
+                                          empty="no surface accelerometer in the stream"))
     hm = (chans["hinge_moment"] or [None])[0]
     est = _modal_rows(state, hm)
-    status = state.latest_status
     g = status.guidance.get(hm) if status is not None and hm else None
     if g is not None and g.offset_known:  # from the gauge's zero measured on the ground
         est = [r[:2] + (r[2] - g.offset_nm,) + r[3:] for r in est]
-    figs.append(fg.modal_trend_figure([(r[0], *r[3:]) for r in est], x="time",
+    if status is not None and not status.modal_configured:
+        why = ("modal tracking is off: give the monitor a [modal] section with --config "
+               "(docs/detectors.md)")
+    elif status is not None and not status.modal_running:
+        why = "modal tracking is configured but has no accelerometer to track"
+    else:
+        why = "no modal estimate yet (each needs window_s of data)"
+    figs.append(fg.modal_trend_figure([(r[0], *r[3:]) for r in est], x="time", empty=why,
                                       title="Modal frequency and damping against time"))
     figs.append(fg.modal_trend_figure([(r[1], *r[3:]) for r in est if r[1] == r[1]], x="nz",
-                                      title="... against Nz"))
+                                      title="... against Nz", empty=why))
     figs.append(fg.modal_trend_figure([(r[2], *r[3:]) for r in est if r[2] == r[2]],
-                                      x="hinge_moment", title="... against hinge moment"))
-    return figs + [fg.event_rows(state.event_list())]
+                                      x="hinge_moment", title="... against hinge moment",
+                                      empty=why))
+    utc_at = None
+    if status is not None and status.start_utc:
+        from ..metadata import FlightMetadata
+
+        utc_at = FlightMetadata("clock", start_utc=status.start_utc).utc_at
+    return figs + [fg.event_rows(state.event_list(), utc_at=utc_at)]
 
 
 def render(state: LiveState, window_s: float, registry) -> list:

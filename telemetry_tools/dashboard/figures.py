@@ -15,7 +15,7 @@ from scipy import signal
 
 __all__ = ["minmax_bins", "bin_width_ns", "strip_chart", "GuidanceView", "guidance_view",
            "AlarmView", "alarm_view", "spectrogram_figure", "modal_trend_figure", "event_rows",
-           "link_view", "MAX_POINTS", "STALE_AFTER_S"]
+           "link_view", "MAX_POINTS", "STALE_AFTER_S", "y_range", "empty_note", "clock_text"]
 
 #: Points per trace sent to the browser: a min/max pair per pixel column of a 1000-px chart
 #: (software-rendered SVG in a headless browser keeps 4 Hz with this, not with 2000).
@@ -70,9 +70,31 @@ def minmax_bins(t_ns: np.ndarray, y: np.ndarray, bin_ns: int, first_bin: int | N
     return t[idx], y[idx]
 
 
+def y_range(values, floor: float, pad: float = 0.05) -> list | None:
+    """A y range over the finite ``values`` at least ``floor`` wide (centred on them), so a
+    steady channel is not drawn as its noise magnified (Mach 0.598-0.602); None when
+    there is nothing to range."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    span = max(hi - lo, floor)
+    mid = 0.5 * (lo + hi)
+    return [round(mid - span * (0.5 + pad), 6), round(mid + span * (0.5 + pad), 6)]
+
+
+def empty_note(text: str) -> dict:
+    """An annotation in the middle of a panel saying why it is empty."""
+    return {"xref": "paper", "yref": "paper", "x": 0.5, "y": 0.5, "showarrow": False,
+            "text": text, "font": {"size": 13, "color": "#6c757d"}}
+
+
 def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, unit: str,
                 band: tuple[float, float] | None = None, zero: float | None = None,
-                gaps=(), marks=(), max_points: int | None = MAX_POINTS) -> dict:
+                gaps=(), marks=(), max_points: int | None = MAX_POINTS,
+                limits: tuple[float, float] | None = None, y_floor: float | None = None,
+                height: int = 210, empty: str | None = None) -> dict:
     """A strip chart of the last ``window_s`` seconds, as a plotly figure dict (plain
     dicts: building ``graph_objects`` with validation costs more than the data at 4 Hz).
 
@@ -92,6 +114,14 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
     max_points : int or None
         Points per trace for the window, as :func:`minmax_bins` pairs (a gap adds one);
         None: the traces come decimated.
+    limits : (low, high), optional
+        Limit lines (the test card's limits), red and dashed.
+    y_floor : float, optional
+        Smallest y span drawn (see :func:`y_range`).
+    height : int
+        Pixels.
+    empty : str, optional
+        Why the chart has no trace (shown in it when it has none).
     """
     traces = list(traces)
     data, shapes, notes = [], [], []
@@ -117,6 +147,15 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
         shapes.append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "y0": zero,
                        "y1": zero, "line": {"dash": "dash", "width": 1,
                                             "color": "rgba(0,0,0,0.5)"}})
+    if limits is not None:
+        for v in limits:
+            shapes.append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "y0": v,
+                           "y1": v, "line": {"dash": "dash", "width": 1.5, "color": "#dc3545"}})
+        notes.append({"xref": "paper", "x": 1.0, "y": limits[1], "text": "limit",
+                      "showarrow": False, "xanchor": "right", "yanchor": "bottom",
+                      "font": {"size": 10, "color": "#dc3545"}})
+    if empty and not traces:
+        notes.append(empty_note(empty))
     hatched = False
     for g0, g1 in gaps:
         if x0 is None or g1 / 1e9 >= x0:
@@ -135,12 +174,18 @@ def strip_chart(title: str, traces, *, t_end_ns: int | None, window_s: float, un
                            "line": {"color": "#6f42c1", "width": 1}})
             notes.append({"yref": "paper", "y": 1, "x": m.t_ns / 1e9, "text": m.label,
                           "showarrow": False, "xanchor": "left", "font": {"size": 10}})
+    yaxis = {"title": {"text": unit}}
+    if y_floor is not None:
+        yr = y_range(np.concatenate([np.asarray(d["y"], dtype=float) for d in data]
+                                    + [np.zeros(0)]), y_floor)
+        if yr is not None:
+            yaxis.update(range=yr, autorange=False)
     layout = {"title": {"text": title, "x": 0.01, "font": {"size": 13}},
-              "margin": {"l": 50, "r": 10, "t": 30, "b": 30}, "height": 210,
+              "margin": {"l": 50, "r": 10, "t": 26, "b": 24}, "height": height,
               "uirevision": title, "showlegend": len(traces) > 1,
-              "legend": {"orientation": "h", "y": 1.15, "x": 0.4},
+              "legend": {"orientation": "h", "y": 1.18, "x": 0.35},
               "xaxis": {"range": None if x0 is None else [x0, t_end_ns / 1e9]},
-              "yaxis": {"title": {"text": unit}}, "shapes": shapes, "annotations": notes}
+              "yaxis": yaxis, "shapes": shapes, "annotations": notes}
     if hatched:
         layout["yaxis2"] = {"overlaying": "y", "range": [0, 1], "visible": False,
                             "fixedrange": True}
@@ -225,8 +270,10 @@ def alarm_view(alarm) -> AlarmView:
 
 
 def spectrogram_figure(t_ns: np.ndarray, y: np.ndarray, rate_hz: float, *, title: str,
-                       f_max_hz: float = 60.0, segment_s: float = 1.0) -> dict:
-    """Spectrogram (dB) of one channel: 1 s Hann segments, half overlap."""
+                       f_max_hz: float = 60.0, segment_s: float = 1.0,
+                       empty: str | None = None) -> dict:
+    """Spectrogram (dB) of one channel: 1 s Hann segments, half overlap; an empty one says
+    why (``empty``, or that it waits for data)."""
     data = []
     y = np.asarray(y, dtype=float)
     nper = int(segment_s * rate_hz)
@@ -239,16 +286,20 @@ def spectrogram_figure(t_ns: np.ndarray, y: np.ndarray, rate_hz: float, *, title
         data.append({"type": "heatmap", "x": np.round(t_ns[0] / 1e9 + tt, 3), "y": f[sel],
                      "z": np.round(10 * np.log10(S[sel] + 1e-20), 1), "colorscale": "Viridis",
                      "colorbar": {"title": {"text": "dB"}}})
+    notes = [] if data else [empty_note(empty or f"waiting for {2 * segment_s:g} s of data")]
     return {"data": data, "layout": {"title": {"text": title, "x": 0.01, "font": {"size": 13}},
                                      "height": 230, "uirevision": title,
                                      "margin": {"l": 50, "r": 10, "t": 30, "b": 30},
-                                     "yaxis": {"title": {"text": "Hz"}}}}
+                                     "yaxis": {"title": {"text": "Hz"}},
+                                     "xaxis": {"title": {"text": "t (s)"}},
+                                     "annotations": notes}}
 
 
-def modal_trend_figure(estimates, *, x: str = "time", title: str) -> dict:
+def modal_trend_figure(estimates, *, x: str = "time", title: str,
+                       empty: str = "no modal estimate yet") -> dict:
     """Frequency and damping of each mode with 1-sigma error bars, side by side, against
     time or a flight value. ``estimates``: iterable of (x value, mode, f, sigma_f, zeta,
-    sigma_zeta)."""
+    sigma_zeta); with none, the panel says ``empty`` (why) instead of dummy axes."""
     by_mode: dict[str, list] = {}
     for row in estimates:
         by_mode.setdefault(row[1], []).append(row)
@@ -264,6 +315,12 @@ def modal_trend_figure(estimates, *, x: str = "time", title: str) -> dict:
                          "error_y": {"type": "data", "array": [r[ks] * scale for r in rows],
                                      "visible": True}})
     xt = {"time": "t (s)", "nz": "Nz (g)", "hinge_moment": "hinge moment (N·m)"}.get(x, x)
+    if not data:
+        return {"data": [], "layout": {
+            "title": {"text": title, "x": 0.01, "font": {"size": 13}}, "height": 120,
+            "margin": {"l": 20, "r": 10, "t": 40, "b": 10}, "uirevision": title,
+            "xaxis": {"visible": False}, "yaxis": {"visible": False},
+            "annotations": [empty_note(empty)]}}
     return {"data": data, "layout": {
         "title": {"text": title, "x": 0.01, "font": {"size": 13}}, "height": 250,
         "margin": {"l": 50, "r": 10, "t": 50, "b": 40}, "uirevision": title,
@@ -273,16 +330,39 @@ def modal_trend_figure(estimates, *, x: str = "time", title: str) -> dict:
         "yaxis2": {"title": {"text": "damping (%)"}, "anchor": "x2"}}}
 
 
-def event_rows(events, kinds=None) -> list[dict]:
-    """Rows of the event log table (newest first), optionally only some kinds."""
+def event_rows(events, kinds=None, utc_at=None) -> list[dict]:
+    """Rows of the event log table, newest (by data time) first, optionally only some
+    kinds; ``utc_at(t_ns)`` gives the time of day (a datetime) where it is known."""
     rows = []
-    for e in reversed(list(events)):
+    for e in sorted(events, key=lambda e: e.t_ns, reverse=True):
         if kinds and e.kind.value not in kinds:
             continue
-        rows.append({"t_s": round(e.t_ns / 1e9, 3), "severity": e.severity.name,
-                     "kind": e.kind.value, "channels": ", ".join(e.channels),
-                     "message": e.message})
+        utc = utc_at(e.t_ns) if utc_at is not None else None
+        chans = e.channels[0] if e.channels else ""
+        if len(e.channels) > 1:
+            chans += f" +{len(e.channels) - 1}"
+        rows.append({"t_s": round(e.t_ns / 1e9, 3),
+                     "utc": utc.strftime("%H:%M:%S.%f")[:-4] if utc is not None else "",
+                     "severity": e.severity.name, "kind": e.kind.value,
+                     "channels": chans, "message": e.message,
+                     "all_channels": ", ".join(e.channels)})
     return rows
+
+
+def clock_text(status, t_ns: int | None) -> str:
+    """The header's time: UTC time of day of the latest data where the source gives it,
+    and the data time."""
+    if t_ns is None:
+        return "t = - (no data yet)"
+    utc = None
+    if status is not None and status.start_utc:
+        from ..metadata import FlightMetadata
+
+        utc = FlightMetadata("clock", start_utc=status.start_utc).utc_at(t_ns)
+    t = f"t = {t_ns / 1e9:.1f} s"
+    if utc is None:
+        return f"{t} (no UTC in the source)"
+    return f"UTC {utc.strftime('%H:%M:%S.%f')[:-5]} ({status.start_utc_from}) | {t}"
 
 
 def link_view(status, now_s: float | None = None) -> str:
@@ -294,10 +374,14 @@ def link_view(status, now_s: float | None = None) -> str:
     parts = [f"{status.n_blocks} blocks"]
     if now_s is not None and status.arrival_wall_s and now_s - status.arrival_wall_s > 0.5:
         parts.insert(0, f"NO DATA for {now_s - status.arrival_wall_s:.1f} s")
+    if getattr(status, "recording_error", None):
+        parts.insert(0, f"RECORDING FAILED ({status.recording_error}): "
+                        f"{status.unrecorded_samples} samples not recorded")
     link = status.link
     if link is not None:
         parts.append(f"packets {link.delivered} delivered, {link.lost} lost, {link.late} late, "
-                     f"{link.rejected} rejected")
+                     f"{link.rejected} rejected"
+                     + (f", {link.held_apart} held apart" if link.held_apart else ""))
     parts.append(f"delay +{1e3 * status.delay_s:.0f} ms over its floor "
                  f"(95th +{1e3 * status.delay_p95_s:.0f} ms)")
     for name, (b, e) in status.sink_drops.items():
