@@ -409,3 +409,38 @@ def test_link_delay_excess_at_the_streams_own_pace():
     ex = link_delay_excess(np.column_stack([arr + jitter, t]))
     assert ex[200] == pytest.approx(0.050, abs=0.003)
     assert np.percentile(ex, 95) < 0.004
+
+
+def test_a_live_recording_carries_its_time_of_day(live_run):
+    """Issue 10 row 9: no time of day anywhere. A UDP monitor records the UTC of data time
+    0 (the ground's receipt of the first data); `lco info` shows the span in UTC."""
+    import datetime
+    import subprocess
+    import sys
+
+    out, report, _ = live_run
+    with open_recording(out) as rec:
+        start = rec.metadata.start_utc
+    from telemetry_tools.metadata import parse_utc
+
+    age = datetime.datetime.now(datetime.timezone.utc) - parse_utc(start)
+    assert datetime.timedelta(0) < age < datetime.timedelta(minutes=30)
+    info = subprocess.run([sys.executable, "-m", "telemetry_tools.cli", "info", str(out),
+                           "--no-stats"], capture_output=True, text=True)
+    assert info.returncode == 0, info.stderr
+    assert f"time of day: UTC {start}" in info.stdout
+    flight_b = subprocess.run([sys.executable, "-m", "telemetry_tools.cli", "info",
+                               str(FLIGHT_B), "--no-stats"], capture_output=True, text=True)
+    assert "time of day: not in the recording" in flight_b.stdout
+
+
+def test_start_utc_is_validated_and_gives_the_time_of_day():
+    from telemetry_tools.errors import ValidationError
+    from telemetry_tools.metadata import FlightMetadata
+
+    m = FlightMetadata("F1", start_utc="2026-12-17T15:14:37.250Z")
+    assert m.utc_at(2_750_000_000).isoformat() == "2026-12-17T15:14:40+00:00"
+    assert FlightMetadata.from_dict(m.to_dict()) == m
+    for bad in ("yesterday", "2026-12-17T15:14:37"):  # not a time; no time zone
+        with pytest.raises(ValidationError, match="start_utc"):
+            FlightMetadata("F1", start_utc=bad)
