@@ -143,8 +143,17 @@ def test_detect_command_prints_the_pipelines_events_in_time_order(tmp_path):
     assert times == sorted(times)
     ref = run_pipeline(RecordingSource(flight))
     assert [(d["kind"], d["t_ns"]) for d in docs] == [(e.kind.value, e.t_ns) for e in ref]
-    cfg = run_lco("detect", "--config", ROOT / "docs" / "detect_example.toml", flight)
+    # the documented example runs on every sample flight; the scenario (d) one names its
+    # channels (the sample flights of the simulator have them)
+    for f in ("sim_b_lco.mcap", "sim_a_lco_free.mcap", "f16_gvt_multisine.mcap"):
+        cfg = run_lco("detect", "--config", ROOT / "docs" / "detect_example.toml",
+                      ROOT / "sample_flights" / f)
+        assert cfg.returncode == 0, (f, cfg.stderr)
+    cfg = run_lco("detect", "--config", ROOT / "docs" / "detect_scenario_d.toml", flight)
     assert cfg.returncode == 0, cfg.stderr
+    gvt = run_lco("detect", "--config", ROOT / "docs" / "detect_scenario_d.toml",
+                  ROOT / "sample_flights" / "f16_gvt_multisine.mcap")
+    assert gvt.returncode == 2 and "not in the stream" in gvt.stderr
     bad = tmp_path / "bad.toml"
     bad.write_text("[lco]\nk_sgima = 3\n")
     err = run_lco("detect", "--config", bad, flight)
