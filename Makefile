@@ -6,9 +6,16 @@
 VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
-PIP    := $(PY) -m pip install --quiet --disable-pip-version-check
 DEMO   := $(VENV)/.installed-demo
 DEV    := $(VENV)/.installed-dev
+
+# uv (from PyPI) installs and byte-compiles in parallel, about 3x faster than pip here;
+# pip is the fallback when uv cannot be had.
+define install
+	if [ -x $(VENV)/bin/uv ]; then \
+	  $(VENV)/bin/uv pip install --python $(PY) --quiet --compile-bytecode $(1); \
+	else $(PY) -m pip install --quiet --disable-pip-version-check $(1); fi
+endef
 
 .PHONY: demo test bench setup browser
 
@@ -17,16 +24,18 @@ setup: $(DEV)
 $(VENV)/bin/python:
 	@echo "== setting up $(VENV) (first run only) =="
 	$(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install --quiet --disable-pip-version-check uv \
+	  || echo "note: uv not available: installing with pip (slower)"
 
 $(DEMO): pyproject.toml | $(VENV)/bin/python
-	@echo "== installing the toolkit and its dashboard (first run: about 1 minute, 700 MB) =="
-	$(PIP) -e ".[dashboard]"
+	@echo "== installing the toolkit and its dashboard (first run: about 25 s, 750 MB) =="
+	@$(call install,-e ".[dashboard]")
 	$(VENV)/bin/lco warmup
 	touch $@
 
 $(DEV): pyproject.toml | $(VENV)/bin/python
-	@echo "== installing the toolkit with the test tools and Rerun (first run: about 2 minutes, 1.5 GB) =="
-	$(PIP) -e ".[dev]"
+	@echo "== installing the toolkit, its test tools and Rerun (first run: about 1 min, 1.5 GB) =="
+	@$(call install,-e ".[dev]")
 	$(VENV)/bin/lco warmup
 	touch $@ $(DEMO)
 
@@ -46,7 +55,7 @@ browser:
 	fi
 
 bench: $(DEV)
-	$(PIP) -e ".[bench]"
+	@$(call install,-e ".[bench]")
 	$(PY) benchmarks/bench_mcap.py
 	$(PY) benchmarks/bench_udp.py
 	$(PY) benchmarks/bench_simulator.py
