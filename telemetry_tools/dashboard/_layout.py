@@ -29,7 +29,7 @@ MAX_TRACES = 4
 _SMALL = {"fontSize": "12px", "color": "#444"}
 #: Event-log column widths; the message takes the rest and wraps.
 _EVENT_WIDTHS = {"t_s": "58px", "utc": "76px", "severity": "66px", "kind": "100px",
-                 "channels": "128px", "message": "300px"}
+                 "channels": "128px", "message": "270px"}
 #: Event-log columns (``utc`` only where the source gives a time of day).
 EVENT_COLUMNS = ("t_s", "utc", "severity", "kind", "channels", "message")
 _GRAPH = {"config": {"displaylogo": False, "displayModeBar": "hover"}}
