@@ -105,3 +105,53 @@ def test_outputs_are_atomic_under_a_full_disk(tmp_path):
     assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
     assert truth.read_text() == "{}" and not (tmp_path / "s.mcap").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.rrd", "s.truth.json"]
+
+
+def test_the_demo_closes_its_recording_on_sigterm(tmp_path):
+    """`timeout` on `lco demo` left the recording without its footer (row 1 and 5)."""
+    proc = subprocess.Popen(LCO + ["demo", "--headless", "--speed", "4"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if "zero_offset" in line or not line:  # data is flowing through the detectors
+            break
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    rec_line = next(ln for ln in out.splitlines() if ln.startswith("recording: "))
+    path = rec_line.split()[1]
+    assert "monitored " in out and "link: received" in out
+    with open_recording(path) as rec:
+        assert rec.integrity.complete and sum(g.n_samples for g in rec.groups.values()) > 0
+
+
+def test_an_idle_udp_monitor_ends_after_its_idle_timeout_and_says_so(tmp_path):
+    """`--idle-timeout` also holds when no datagram ever comes (row 10)."""
+    t0 = time.monotonic()
+    r = subprocess.run(LCO + ["monitor", "--source", "udp://127.0.0.1:0", "--headless",
+                              "--idle-timeout", "1.5", "-o", str(tmp_path / "idle.mcap")],
+                       capture_output=True, text=True, env=_env(), cwd=ROOT, timeout=120)
+    assert r.returncode == 0 and time.monotonic() - t0 < 60, r.stderr
+    assert "monitored 0 blocks" in r.stdout and "link: received 0 datagrams" in r.stdout
+
+
+def test_stream_reports_its_progress():
+    """`lco stream` printed nothing while it ran (row 10): a progress callback, every
+    ``progress_every_s`` of wall time, with what was sent and how far the data is."""
+    import socket as so
+
+    from telemetry_tools.monitor import stream_scenario
+
+    rx = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    seen = []
+    try:
+        st = stream_scenario("ht_clearance_lco", "127.0.0.1", rx.getsockname()[1], speed=None,
+                             duration_s=8.0, progress=lambda s, t: seen.append((s.packets, t)),
+                             progress_every_s=0.0)
+    finally:
+        rx.close()
+    assert len(seen) > 10 and seen[-1][0] <= st.packets
+    assert [p for p, _ in seen] == sorted(p for p, _ in seen)
+    assert seen[-1][1] == max(t for _, t in seen) and seen[-1][1] > 5e9
