@@ -38,7 +38,6 @@ qualifying run), ``lco_growth``, ``lco_end``.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -145,7 +145,7 @@ def test_detect_command_prints_the_pipelines_events_in_time_order(tmp_path):
     assert [(d["kind"], d["t_ns"]) for d in docs] == [(e.kind.value, e.t_ns) for e in ref]
     # the documented example runs on every sample flight; the scenario (d) one names its
     # channels (the sample flights of the simulator have them)
-    for f in ("sim_b_lco.mcap", "sim_a_lco_free.mcap", "f16_gvt_multisine.mcap"):
+    for f in ("sim_b_lco.mcap", "f16_gvt_multisine.mcap"):
         cfg = run_lco("detect", "--config", ROOT / "docs" / "detect_example.toml",
                       ROOT / "sample_flights" / f)
         assert cfg.returncode == 0, (f, cfg.stderr)

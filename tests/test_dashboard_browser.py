@@ -5,6 +5,7 @@ in ``artifacts/`` (or ``$LCO_TEST_ARTIFACTS``)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import socket
@@ -52,7 +53,7 @@ def _browser():
     return webdriver.Chrome(service=Service(DRIVER), options=opts)
 
 
-def _fly(scenario, duration_s, speed, watch):
+def _fly(scenario, duration_s, speed, watch, idle_s=10.0):
     """Stream ``scenario`` over UDP (another process) into a monitor with the dashboard;
     ``watch(driver, monitor_thread)`` observes the page. Returns what watch returns."""
     from telemetry_tools.dashboard import build_app, serve_dashboard
@@ -60,7 +61,7 @@ def _fly(scenario, duration_s, speed, watch):
     from telemetry_tools.monitor import Monitor, open_source
 
     state = LiveState()
-    src = open_source("udp://127.0.0.1:0", idle_timeout_s=10.0)  # > the flight's 20 s gap / 4
+    src = open_source("udp://127.0.0.1:0", idle_timeout_s=idle_s)  # > the flight's 20 s gap / speed
     port = src.receiver.address[1]
     http = _free_tcp_port()
     serve_dashboard(build_app(state, registry_of=lambda: src.registry), port=http)
@@ -83,7 +84,7 @@ def _fly(scenario, duration_s, speed, watch):
             proc.kill()
             proc.wait()
         drv.quit()
-        mon.join(20)  # the UDP source ends 10 s after the last datagram
+        mon.join(20)  # the UDP source ends idle_s after the last datagram
         src.receiver.close()
 
 
@@ -209,7 +210,7 @@ def test_no_invented_lines_with_the_cpu_loaded_and_a_reload_draws_the_same():
             drv.save_screenshot(str(ARTIFACTS / "dashboard_loaded_reloaded.png"))
             return bad + _joins(live, bin_s), samples, live, reloaded
 
-        bad, samples, live, reloaded = _fly("ht_clearance_lco", 144, 6, watch)
+        bad, samples, live, reloaded = _fly("ht_clearance_lco", 144, 6, watch, idle_s=6.0)
     finally:
         for p in busy:
             p.kill()
@@ -281,9 +282,10 @@ def test_scenario_a_shows_crossings_and_no_alarm():
     assert not alarm and state.alarm is None
 
 
-def test_replay_pause_speed_and_seek_from_the_browser():
-    """``replay:`` in the dashboard: Pause holds the position, a typed seek goes back, and
-    the speed menu sets the control (the monitor restarts its detectors at the seek)."""
+@contextlib.contextmanager
+def _replay_in_the_browser(**app_kw):
+    """Sample flight (b) replayed at 8x into a monitor with the dashboard, a browser on it:
+    yields (driver, replay control, monitor)."""
     from telemetry_tools.dashboard import build_app, serve_dashboard
     from telemetry_tools.live_state import LiveState
     from telemetry_tools.monitor import Monitor, open_source
@@ -294,17 +296,31 @@ def test_replay_pause_speed_and_seek_from_the_browser():
     ctl = src.control
     state = LiveState()
     http = _free_tcp_port()
-    serve_dashboard(build_app(state, registry_of=lambda: src.registry, replay=ctl), port=http)
+    serve_dashboard(build_app(state, registry_of=lambda: src.registry, replay=ctl, **app_kw),
+                    port=http)
     mon = Monitor(src, sinks=[state])
     stop = threading.Event()
     th = threading.Thread(target=mon.run, kwargs={"stop": stop}, daemon=True)
     th.start()
     drv = _browser()
     try:
-        from selenium.webdriver.common.keys import Keys
-        from selenium.webdriver.support.ui import WebDriverWait
-
         drv.get(f"http://127.0.0.1:{http}/")
+        yield drv, ctl, mon
+    finally:
+        drv.quit()
+        stop.set()
+        ctl.resume()
+        ctl.stop()
+        th.join(30)
+
+
+def test_replay_pause_speed_and_seek_from_the_browser():
+    """``replay:`` in the dashboard: Pause holds the position, a typed seek goes back, and
+    the speed menu sets the control (the monitor restarts its detectors at the seek)."""
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    with _replay_in_the_browser() as (drv, ctl, mon):
         wait = WebDriverWait(drv, 60)
         wait.until(lambda d: "playing" in _text(d, "replay-status"))
         wait.until(lambda d: (ctl.position_ns or 0) > 30e9)
@@ -325,11 +341,6 @@ def test_replay_pause_speed_and_seek_from_the_browser():
         drv.find_elements("xpath", "//*[normalize-space(text())='2x']")[-1].click()
         wait.until(lambda d: ctl.speed == 2.0)
         drv.save_screenshot(str(ARTIFACTS / "dashboard_replay.png"))
-    finally:
-        drv.quit()
-        stop.set()
-        ctl.resume()
-        th.join(30)
     assert mon.n_seeks == 1
     assert any("replay seek to t = 10.0 s" in e.message for e in mon.events)
 
@@ -350,26 +361,8 @@ def test_main_view_fits_a_1920x1080_screen_and_the_panels_say_why_they_are_empty
     time of day."""
     from selenium.webdriver.support.ui import WebDriverWait
 
-    from telemetry_tools.dashboard import build_app, serve_dashboard
-    from telemetry_tools.live_state import LiveState
-    from telemetry_tools.monitor import Monitor, open_source
-
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    flight = Path(__file__).resolve().parents[1] / "sample_flights" / "sim_b_lco.mcap"
-    src = open_source(f"replay:{flight}", speed=8.0)
-    ctl = src.control
-    state = LiveState()
-    http = _free_tcp_port()
-    serve_dashboard(build_app(state, registry_of=lambda: src.registry, replay=ctl,
-                              limits={"surface": (-10.0, 10.0), "nz": (-3.0, 8.0)}), port=http)
-    stop = threading.Event()
-    th = threading.Thread(target=Monitor(src, sinks=[state]).run, kwargs={"stop": stop},
-                          daemon=True)
-    th.start()
-    drv = _browser()
-    try:
-        drv.set_window_size(1920, 1080)
-        drv.get(f"http://127.0.0.1:{http}/")
+    with _replay_in_the_browser(limits={"surface": (-10.0, 10.0), "nz": (-3.0, 8.0)}) as (
+            drv, ctl, _):
         wait = WebDriverWait(drv, 180)
         wait.until(lambda d: "KNOCK IT OFF" in _text(d, "alarm"))
         wait.until(lambda d: len(d.find_elements("css selector", "#events tr")) > 5)
@@ -417,8 +410,3 @@ def test_main_view_fits_a_1920x1080_screen_and_the_panels_say_why_they_are_empty
         val = float(drv.find_element("css selector", "#replay-slider [role=slider]")
                     .get_attribute("aria-valuenow"))
         assert abs(val - pos) < 10 and ctl.status().n_seeks == 0  # followed, no seek
-    finally:
-        drv.quit()
-        stop.set()
-        ctl.stop()
-        th.join(30)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dash
-from dash import Input, Output, State, dash_table, dcc, html
+from dash import Input, Output, State, dcc, html
 
 from ..detector_base import FLIGHT_KEYS
 from ..live_state import LiveState
