@@ -213,6 +213,10 @@ class _GroupState:
     renames: int = 1
     started: bool = False        # has delivered a packet
     dmax_ns: int | None = None   # longest packet delivered (its duration)
+    names: tuple = ()            # the layout's channel names
+
+    def __post_init__(self) -> None:
+        self.names = self.layout.channel_names
 
     @property
     def period_ns(self) -> float:
@@ -411,6 +415,13 @@ class PacketAssembler:
 
     def _on_layout(self, layout: GroupLayout, now: float) -> None:
         c = self._counts
+        try:  # a group name and channel names a block can carry (checked once, here)
+            Block(layout.group, 0, 0, layout.rate_hz, layout.channel_names,
+                  np.zeros((1, len(layout.channels)), np.float32))
+        except ValidationError:
+            c["malformed"] += 1
+            c["layouts"] -= 1
+            return
         st = self._groups.get(layout.group_id)
         if st is None:
             if len(self._groups) >= self._max_groups:
@@ -676,6 +687,9 @@ class PacketAssembler:
                 continue  # else the number is now missing: overdue or not, below
             if not pend:
                 break
+            if len(pend) <= self._window_packets and \
+                    now - min(e[1] for l in pend.values() for e in l) < self._window_s:
+                break  # not overdue, whatever is confirmed (the cheap test first)
             # only packets that a neighbour confirms (contiguous in time) make a hole
             # overdue: stray packets ahead of the stream must not end it early
             conf: dict = {}  # seq -> its entry that the next packet confirms
@@ -805,11 +819,10 @@ class PacketAssembler:
         self._held_fifo = deque(sorted(entries))
 
     def _emit(self, st: _GroupState, pkt: DataPacket, late: bool, no: int = -1) -> None:
-        try:
-            block = pkt.to_block(st.layout, seq=pkt.seq + st.seq_offset)
-        except (PacketError, ValidationError):
-            self._counts["malformed"] += 1
-            return
+        # decode_packet checked the shape, rate and time, and _push the channel count: the
+        # block is built without validating it again (the hot path of the receiver)
+        block = Block.trusted(st.layout.group, pkt.seq + st.seq_offset, pkt.t0_ns, pkt.rate_hz,
+                              st.names, pkt.samples)
         if late:
             self._out_late.append(block)
             return
