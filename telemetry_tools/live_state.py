@@ -9,7 +9,9 @@ here is testable without a browser.
 
 from __future__ import annotations
 
+import math
 import threading
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -96,6 +98,7 @@ class LiveState:
         #: acknowledged), e.g. ``Monitor.inject``, so that the recording holds them.
         self.on_operator = None
         self._group_end: dict[str, int] = {}
+        self._extents: dict[int, tuple] = {}  # id(stored chunk) -> (column minima, maxima)
 
     # -- sink ---------------------------------------------------------------------------
 
@@ -111,6 +114,7 @@ class LiveState:
                     # log says what was played); an alarm raised later than the new time
                     # is withdrawn, as it would be raised again when its data comes
                     self._groups.clear()
+                    self._extents.clear()
                     self._pending.clear()
                     self._group_end.clear()
                     self._latest_ns = None
@@ -136,9 +140,14 @@ class LiveState:
         if not pend:
             return
         dq = self._groups.setdefault(group, deque())
-        dq.append(concat_blocks(pend))
+        chunk = concat_blocks(pend)
+        dq.append(chunk)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column
+            self._extents[id(chunk)] = (np.nanmin(chunk.data, axis=0),
+                                        np.nanmax(chunk.data, axis=0))
         while dq and dq[0].end_ns < dq[-1].end_ns - self.window_ns:
-            dq.popleft()
+            self._extents.pop(id(dq.popleft()), None)
 
     def _held(self, group: str) -> list[Block]:
         return list(self._groups.get(group, ())) + list(self._pending.get(group, ()))
@@ -258,6 +267,29 @@ class LiveState:
             keep = t >= since_ns
             t, y = t[keep], y[keep]
         return t, y
+
+    def extent(self, channel: str, since_ns: int | None = None) -> tuple[float, float] | None:
+        """(min, max) of ``channel`` over the data held from about ``since_ns`` on (whole
+        0.25 s chunks: cheap enough for every dashboard update; a chart's y range, not a
+        measurement), or None when there is none."""
+        with self._lock:
+            group = next((g for g in set(self._groups) | set(self._pending)
+                          if any(channel in b.channels for b in self._held(g)[-1:])), None)
+            if group is None:
+                return None
+            lo, hi = math.inf, -math.inf
+            for b in self._groups.get(group, ()):
+                if since_ns is not None and b.end_ns <= since_ns or channel not in b.channels:
+                    continue
+                mn, mx = self._extents[id(b)]
+                j = b.channels.index(channel)
+                lo, hi = min(lo, mn[j]), max(hi, mx[j])
+            for b in self._pending.get(group, ()):
+                if channel in b.channels and (since_ns is None or b.end_ns > since_ns):
+                    col = np.asarray(b.data[:, b.channels.index(channel)], dtype=float)
+                    if np.isfinite(col).any():
+                        lo, hi = min(lo, np.nanmin(col)), max(hi, np.nanmax(col))
+        return (float(lo), float(hi)) if math.isfinite(lo) and math.isfinite(hi) else None
 
     def gaps(self) -> list[tuple[int, int]]:
         """Data gaps between blocks (start, end ns) among the events held."""

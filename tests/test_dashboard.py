@@ -402,3 +402,21 @@ def test_time_going_back_restarts_the_window_and_withdraws_later_alarms():
     assert st.alarm is not None and st.alarm.event.t_ns == 500_000_000  # 1.5 s withdrawn
     u = stream_chart(st, "Acc", ["a_g"], "g", 10.0, before.have)
     assert u.figure is not None                        # a new epoch: redrawn whole
+
+
+def test_extent_is_the_min_and_max_of_what_is_held():
+    """The y range of every strip chart comes from per-chunk extremes (cheap at 4 Hz)."""
+    rng = np.random.default_rng(9)
+    st = LiveState(window_s=20.0)
+    data = rng.standard_normal((40 * 100, 2))
+    data[1234, 0] = 9.0
+    data[3999, 1] = np.nan
+    for k in range(40):
+        st.blocks([Block("fast", k, k * 100_000_000, 1000.0, ("a_g", "b_g"),
+                         data[k * 100:(k + 1) * 100])])
+    t, y = st.series("a_g")
+    assert st.extent("a_g") == (np.nanmin(y), np.nanmax(y)) and st.extent("a_g")[1] == 9.0
+    _, yb = st.series("b_g", since_ns=2_000_000_000)
+    lo, hi = st.extent("b_g", since_ns=2_000_000_000)
+    assert lo <= np.nanmin(yb) and hi >= np.nanmax(yb)  # whole chunks: never narrower
+    assert st.extent("nope_g") is None

@@ -567,8 +567,8 @@ def render_fast(state: LiveState, window_s: float, registry,
             # a steady channel is not drawn as its noise magnified; the range follows the
             # window's data (in every update, as the x range does)
             since = int(t_end - window_s * 1e9)
-            y_ranges[cid] = fg.y_range(np.concatenate(
-                [state.series(ch, since)[1] for ch in names]), floor)
+            ext = [e for e in (state.extent(ch, since) for ch in names) if e is not None]
+            y_ranges[cid] = fg.y_range(np.ravel(ext), floor) if ext else None
         charts.append(stream_chart(state, title, names, "N·m" if cid == "hm" else "g",
                                    window_s, have.get(cid), fid=f"{fid}.{cid}", **kw))
         if charts[-1].figure is not None and y_ranges.get(cid):
