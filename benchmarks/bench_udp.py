@@ -86,6 +86,39 @@ def run_bare(speed: float, seconds: float):
     return dict(received=n, sent=int(sent) + int(layouts), cpu=cpu)
 
 
+def assembler_under_flood(n_real: int = 20000, n_junk_per_real: int = 1):
+    """The packet assembler alone (no socket): microseconds per real datagram of a clean
+    32-channel stream, and of the same stream with valid-CRC junk for its own group mixed
+    in (random numbers and times: held apart up to the one bound of 4096 packets)."""
+    import numpy as np
+
+    from telemetry_tools import ChannelSpec
+    from telemetry_tools.blocks import Block
+    from telemetry_tools.packets import GroupLayout, encode_data, split_block
+    from telemetry_tools.udp import PacketAssembler
+
+    names = tuple(f"ch{i:02d}" for i in range(32))
+    lay = GroupLayout(1, "accel", 2000.0, tuple(ChannelSpec(n, "g", "acceleration", 2000.0)
+                                                 for n in names))
+    rng = np.random.default_rng(0)
+    data = rng.standard_normal((n_real * 11, 32)).astype(np.float32)
+    real = [encode_data(1, i, p.t0_ns, 2000.0, p.data) for i, p in
+            enumerate(split_block(Block("accel", 0, 0, 2000.0, names, data)))]
+    junk = [encode_data(1, int(rng.integers(0, 2**40)), int(rng.integers(0, 2**50)), 2000.0,
+                        data[:11]) for _ in range(n_real * n_junk_per_real)]
+    out = {}
+    for label, feed in (("clean", real), ("flooded", [d for pair in zip(real, junk)
+                                                      for d in pair])):
+        asm = PacketAssembler([lay])
+        t0 = time.perf_counter()
+        for k, d in enumerate(feed):
+            asm.feed(d, k * 1e-5)
+            if k % 64 == 0:
+                asm.drain()
+        out[label] = ((time.perf_counter() - t0) / len(real) * 1e6, asm.stats, asm.held)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds-1x", type=float, default=10.0, help="data seconds at 1x")
@@ -113,6 +146,12 @@ def main() -> None:
                   f"{bare['sent']} datagrams, {bare_us:.1f} us/datagram; the receiver costs "
                   f"{ours_us / bare_us:.1f} x the bare loop per datagram")
     print(f"receive buffer granted: {r['rcvbuf'] / 1e6:.1f} MB")
+    fl = assembler_under_flood()
+    (us_c, st_c, _), (us_f, st_f, held) = fl["clean"], fl["flooded"]
+    print(f"assembler alone, 20 000 real datagrams: clean {us_c:.1f} us each (delivered "
+          f"{st_c.delivered}); with as many valid-CRC junk datagrams for the same group mixed "
+          f"in {us_f:.1f} us per real one ({us_f / us_c:.1f} x clean; delivered "
+          f"{st_f.delivered}, held apart {held} at the end, implausible {st_f.implausible})")
 
 
 if __name__ == "__main__":

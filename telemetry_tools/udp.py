@@ -206,10 +206,15 @@ class _GroupState:
     layout_cands: dict = field(default_factory=dict)  # GroupLayout -> [announcements, first no]
     seq_offset: int = 0          # keeps block seq increasing across restarts
     last_fit_no: int = -1        # arrival number of the last packet that fit the stream
+    last_fit_wall: float = -float("inf")  # ... and its arrival wall time
+    runs: dict = field(default_factory=dict)   # id(held pkt) -> its run (see _add_candidate)
+    confirmed: list = field(default_factory=list)  # runs of two or more held packets
+    cand_fifo: deque = field(default_factory=deque)  # held entries in arrival order
     first_wall: float | None = None  # arrival of the first candidate of a stream not started
     prestart: tuple | None = None  # (first seq, start seq, start t0): numbers before a start
     announced_no: int = -1       # arrival number of the last announcement of ``wire``
     data_no: int = -1            # ... of the last data packet of ``wire``'s shape
+    data_wall: float = -float("inf")  # ... and its arrival wall time
     renames: int = 1
     started: bool = False        # has delivered a packet
     dmax_ns: int | None = None   # longest packet delivered (its duration)
@@ -382,16 +387,23 @@ class PacketAssembler:
         c = self._counts
         for st in list(self._groups.values()):
             if st.next_seq is None and st.cands:
-                # nothing contradicts a stream that never got its confirmation: start it
-                first = min(st.cands)
-                p = st.cands[first][0][0]
-                self._anchor(st, first, p.t0_ns)
+                # the end came before a confirmation: start at the lowest confirmed run,
+                # else (a stream of one packet) at the lowest packet held
+                runs = [r for r in self._live_runs(st) if r[1] >= self._confirm_run]
+                p = min(runs, key=lambda r: r[0][0].seq)[0][0] if runs else \
+                    st.cands[min(st.cands)][0][0]
+                self._anchor(st, p.seq, p.t0_ns)
+            elif st.confirmed:
+                self._maybe_switch(st, float("inf"))
             self._release(st, float("inf"), expire=False, final=True)
             for seq, lst in st.cands.items():
                 for p, _, _ in lst:
                     self._count_unconfirmed(st, p)
             self._held -= st.n_cands
             st.cands.clear()
+            st.runs.clear()
+            st.confirmed.clear()
+            st.cand_fifo.clear()
             st.n_cands = 0
             c["malformed"] += len(st.mismatched)
             self._held -= len(st.mismatched)
@@ -427,8 +439,13 @@ class PacketAssembler:
             if len(self._groups) >= self._max_groups:
                 c["layout_conflicts"] += 1
                 return
+            names = {g.layout.group for g in self._groups.values()}
+            shown = layout
+            if layout.group in names:  # another id claims a group's name: not that group
+                shown = GroupLayout(layout.group_id, f"{layout.group}__id{layout.group_id}",
+                                    layout.rate_hz, layout.channels)
             st = self._groups[layout.group_id] = _GroupState(
-                layout, layout, trusted=not self._delivered_any, announced_no=self._n)
+                shown, layout, trusted=not self._delivered_any, announced_no=self._n)
             held = self._orphans.pop(layout.group_id, ())
             self._held -= len(held)
             for p, wall, no in held:
@@ -445,14 +462,16 @@ class PacketAssembler:
             return
         cand = st.layout_cands.setdefault(layout, [0, self._n])
         cand[0] += 1
-        if cand[0] >= 2 and self._stale(st, cand[1]):
+        if cand[0] >= 2 and self._stale(st, cand[1], now):
             self._adopt(st, layout, now)
 
-    def _stale(self, st: _GroupState, since_no: int) -> bool:
-        """The group's current layout has not spoken since arrival ``since_no``."""
-        if st.announced_no >= 0:
-            return st.announced_no < since_no and st.data_no < since_no
-        return st.data_no < since_no
+    def _stale(self, st: _GroupState, since_no: int, now: float) -> bool:
+        """The group's current layout has not spoken since arrival ``since_no``, and its
+        data has been silent for ``window_s`` of wall time (two forged layouts sent back
+        to back among a live stream are not a change)."""
+        if now - st.data_wall < self._window_s or st.data_no >= since_no:
+            return False
+        return st.announced_no < since_no
 
     def _adopt(self, st: _GroupState, layout: GroupLayout, now: float) -> None:
         c = self._counts
@@ -491,12 +510,13 @@ class PacketAssembler:
                         abs(cand.rate_hz - pkt.rate_hz) <= 1e-9 * cand.rate_hz:
                     st.mismatched.append((pkt, now, no))
                     self._hold(lay.group_id, "m", 0)
-                    if self._stale(st, first):
+                    if self._stale(st, first, now):
                         self._adopt(st, cand, now)
                     return
             c["malformed"] += 1
             return
         st.data_no = no
+        st.data_wall = now
         seq = pkt.seq
         if st.next_seq is None:
             self._add_candidate(st, pkt, now, no)
@@ -507,6 +527,7 @@ class PacketAssembler:
                 c["lost"] -= 1
                 c["late"] += 1
                 st.last_fit_no = max(st.last_fit_no, no)
+                st.last_fit_wall = max(st.last_fit_wall, now)
                 self._emit(st, pkt, late=True)
             elif pre is not None and pre[0] <= seq < pre[1] and seq not in st.recent and \
                     _end_ns(pkt) <= pre[2] - (pre[1] - seq - 1) * st.period_ns + st.tol_ns:
@@ -545,68 +566,93 @@ class PacketAssembler:
 
     def _add_candidate(self, st: _GroupState, pkt: DataPacket, now: float, no: int,
                        check: bool = True) -> None:
+        """Hold ``pkt`` apart. Held packets consecutive in number and contiguous in time
+        form *runs*, kept incrementally (a run is ``[first entry, length, lowest arrival
+        number, highest arrival number, last entry]``), so that confirming one costs the
+        same whatever a flood has put beside it."""
         lst = st.cands.setdefault(pkt.seq, [])
         if any(p.crc32 == pkt.crc32 for p, _, _ in lst):
             self._counts["duplicated"] += 1
             return
-        lst.append((pkt, now, no))
+        entry = (pkt, now, no)
+        lst.append(entry)
         st.n_cands += 1
+        st.cand_fifo.append(entry)
         if st.first_wall is None:
             st.first_wall = now
         self._hold(st.layout.group_id, "c", pkt.seq, no)
-        if check and st.next_seq is not None and pkt.seq in st.cands:
-            chain = self._chain(st, pkt)
-            if chain is not None:
-                self._maybe_switch(st, chain, now)
+        tol = st.tol_ns
+        pred = next((e for e in st.cands.get(pkt.seq - 1, ())
+                     if abs(_end_ns(e[0]) - pkt.t0_ns) <= tol), None)
+        run = st.runs.get(id(pred[0])) if pred is not None else None
+        if run is not None and run[4] is pred:  # the run goes on
+            run[1] += 1
+            run[2], run[3], run[4] = min(run[2], no), max(run[3], no), entry
+        else:
+            run = [entry, 1, no, no, entry]
+        succ = next((e for e in st.cands.get(pkt.seq + 1, ())
+                     if abs(e[0].t0_ns - _end_ns(pkt)) <= tol), None)
+        later = st.runs.get(id(succ[0])) if succ is not None else None
+        if later is not None and later[0] is succ:  # an earlier number arrived late: join
+            later[0], later[1] = run[0], later[1] + run[1]
+            later[2], later[3] = min(later[2], run[2]), max(later[3], run[3])
+            st.confirmed = [r for r in st.confirmed if r is not run]
+            run = later
+        st.runs[id(pkt)] = run
+        if run[1] >= 2 and not any(r is run for r in st.confirmed):
+            st.confirmed.append(run)
+        if check and st.next_seq is not None:
+            self._maybe_switch(st, now)
 
     def _unhold(self, st: _GroupState, entry) -> None:
-        """Take one entry out of the held-apart packets (its FIFO entry goes stale)."""
+        """Take one entry out of the held-apart packets (its FIFO entries go stale)."""
         lst = st.cands[entry[0].seq]
         lst.remove(entry)
         if not lst:
             del st.cands[entry[0].seq]
+        st.runs.pop(id(entry[0]), None)
         st.n_cands -= 1
         self._held -= 1
 
-    def _chain(self, st: _GroupState, pkt: DataPacket):
-        """The run of held packets consecutive in number and contiguous in time through
-        ``pkt``, as a list of (pkt, wall, no); None if ``pkt`` is no longer held."""
-        tol = st.tol_ns
-        chain = [(pkt, None, None)]
-        cur = pkt
-        while True:
-            prev = next((e for e in st.cands.get(cur.seq - 1, ())
-                         if abs(_end_ns(e[0]) - cur.t0_ns) <= tol), None)
-            if prev is None:
-                break
-            chain.insert(0, prev)
-            cur = prev[0]
-        cur = pkt
-        while True:
-            nxt = next((e for e in st.cands.get(cur.seq + 1, ())
-                        if abs(e[0].t0_ns - _end_ns(cur)) <= tol), None)
-            if nxt is None:
-                break
-            chain.append(nxt)
-            cur = nxt[0]
-        me = next((e for e in st.cands.get(pkt.seq, ()) if e[0] is pkt), None)
-        if me is None:
-            return None
-        chain[[e[0] is pkt for e in chain].index(True)] = me
-        return chain
+    def _is_held(self, st: _GroupState, entry) -> bool:
+        return any(e is entry for e in st.cands.get(entry[0].seq, ()))
 
-    def _maybe_switch(self, st: _GroupState, chain, now: float) -> None:
-        first = chain[0][0]
-        forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - st.tol_ns
-        need = self._confirm_run if forward else self._restart_run
-        if len(chain) < need or min(no for _, _, no in chain) <= st.last_fit_no:
-            return  # not confirmed yet, or the stream it would replace is still alive
-        self._release(st, float("inf"), expire=False)  # the old trajectory ends
+    def _live_runs(self, st: _GroupState) -> list:
+        """The confirmed runs whose first and last packets are still held."""
+        st.confirmed = [r for r in st.confirmed
+                        if self._is_held(st, r[0]) and self._is_held(st, r[4])]
+        return st.confirmed
+
+    def _maybe_switch(self, st: _GroupState, now: float) -> None:
+        """Move the stream to a run held apart, when it is confirmed: long enough (a jump
+        forward, or going back: a restart), begun after the old trajectory last spoke, and
+        the old trajectory silent for ``window_s`` of wall time since (a pair of forged
+        packets among a live stream never is)."""
+        if not st.confirmed or now - st.last_fit_wall < self._window_s:
+            return
+        tol = st.tol_ns
+        best = None
+        for run in self._live_runs(st):
+            first = run[0][0]
+            forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - tol
+            need = self._confirm_run if forward else self._restart_run
+            if run[1] >= need and run[2] > st.last_fit_no and (best is None or
+                                                               run[1] > best[1]):
+                best = run
+        if best is None:
+            return
+        # the old trajectory ends: what it has in order goes out; a packet after a hole
+        # that nothing confirmed stays apart (it may be a stray, as the run may not be)
+        self._release(st, float("inf"), expire=False, final=True)
+        for seq in list(st.pending):
+            for e in st.pending.pop(seq):
+                self._add_candidate(st, *e, check=False)
+        first = best[0][0]
         c = self._counts
-        forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - st.tol_ns
+        forward = first.seq >= st.next_seq and first.t0_ns >= st.last_end_ns - tol
         if forward:
             n_lost = first.seq - st.next_seq
-            if n_lost:
+            if n_lost > 0:
                 self._out_gaps.append(DataGap(st.layout.group, st.next_seq + st.seq_offset,
                                               n_lost, st.last_end_ns, first.t0_ns))
                 c["lost"] += n_lost
@@ -619,7 +665,7 @@ class PacketAssembler:
             st.seq_offset += base + 1 - first.seq
             st.lost.clear()
             st.recent.clear()
-        st.last_fit_no = max(st.last_fit_no, max(no for _, _, no in chain))
+        st.last_fit_no = max(st.last_fit_no, best[3])
         self._anchor(st, first.seq, first.t0_ns)
 
     def _anchor(self, st: _GroupState, seq: int, t0_ns: int) -> None:
@@ -629,7 +675,7 @@ class PacketAssembler:
         st.last_end_ns = int(t0_ns)
         held = sorted((e for lst in st.cands.values() for e in lst), key=lambda e: e[2])
         self._held -= st.n_cands
-        st.cands = {}
+        st.cands, st.runs, st.confirmed, st.cand_fifo = {}, {}, [], deque()
         st.n_cands = 0
         st.first_wall = None
         for p, wall, no in held:
@@ -638,23 +684,14 @@ class PacketAssembler:
     def _start(self, st: _GroupState, now: float) -> None:
         """A stream that has not started begins at the lowest-numbered confirmed run held,
         once reordered first packets have had ``window_s`` to arrive."""
-        if not st.cands or st.first_wall is None:
+        if not st.confirmed or st.first_wall is None:
             return
         if now - st.first_wall < self._window_s and st.n_cands <= self._window_packets:
             return
-        best = None
-        for seq in sorted(st.cands):
-            for p, _, _ in st.cands[seq]:
-                chain = self._chain(st, p)
-                if chain is None or chain[0][0] is not p:
-                    continue  # only runs from their first packet
-                if len(chain) >= self._confirm_run:
-                    best = chain
-                    break
-            if best is not None:
-                break
-        if best is not None:
-            st.last_fit_no = max(st.last_fit_no, max(no for _, _, no in best))
+        runs = [r for r in self._live_runs(st) if r[1] >= self._confirm_run]
+        if runs:
+            best = min(runs, key=lambda r: r[0][0].seq)
+            st.last_fit_no = max(st.last_fit_no, best[3])
             first = best[0][0]
             st.prestart = (max(0, first.seq - self._ahead), first.seq, first.t0_ns)
             self._anchor(st, first.seq, first.t0_ns)
@@ -666,6 +703,8 @@ class PacketAssembler:
         the end of the stream (a packet after a hole that nothing confirms stays apart)."""
         if st.next_seq is None:
             self._start(st, now)
+        elif st.confirmed and not final:
+            self._maybe_switch(st, now)  # time passing can confirm a run (the old is silent)
         pend = st.pending
         tol = st.tol_ns
         while (pend or st.next_seq in st.cands) and st.next_seq is not None:
@@ -683,7 +722,7 @@ class PacketAssembler:
                         self._add_candidate(st, *e, check=False)
                 if tight:
                     st.next_seq += 1
-                    self._emit(st, tight[0][0], late=False, no=tight[0][2])
+                    self._emit(st, tight[0][0], late=False, no=tight[0][2], wall=tight[0][1])
                 continue  # else the number is now missing: overdue or not, below
             if not pend:
                 break
@@ -742,21 +781,17 @@ class PacketAssembler:
             self._expire_candidates(st, now)
 
     def _expire_candidates(self, st: _GroupState, now: float) -> None:
-        if not st.cands or st.next_seq is None:
+        """Give up on held packets that waited ``hold_s`` (oldest first: the cost is what
+        expires, not what is held)."""
+        if st.next_seq is None:
             return
         cutoff = now - self._hold_s
-        for seq in list(st.cands):
-            lst = st.cands[seq]
-            keep = [e for e in lst if e[1] > cutoff]
-            for p, _, _ in lst:
-                if not any(p is e[0] for e in keep):
-                    self._count_unconfirmed(st, p)
-            st.n_cands -= len(lst) - len(keep)
-            self._held -= len(lst) - len(keep)
-            if keep:
-                st.cands[seq] = keep
-            else:
-                del st.cands[seq]
+        fifo = st.cand_fifo
+        while fifo and fifo[0][1] <= cutoff:
+            e = fifo.popleft()
+            if self._is_held(st, e):
+                self._unhold(st, e)
+                self._count_unconfirmed(st, e[0])
 
     def _count_unconfirmed(self, st: _GroupState, pkt: DataPacket) -> None:
         # under an old number with old times: a stray copy of what was delivered
@@ -798,14 +833,10 @@ class PacketAssembler:
         lst = st.cands.get(seq)
         if not lst:
             return
-        for i, (p, _, n) in enumerate(lst):
-            if n == no:
-                lst.pop(i)
-                if not lst:
-                    del st.cands[seq]
-                st.n_cands -= 1
-                self._held -= 1
-                self._count_unconfirmed(st, p)
+        for e in lst:
+            if e[2] == no:
+                self._unhold(st, e)
+                self._count_unconfirmed(st, e[0])
                 return
 
     def _rebuild_fifo(self) -> None:
@@ -818,7 +849,8 @@ class PacketAssembler:
                         for _, _, no in lst]
         self._held_fifo = deque(sorted(entries))
 
-    def _emit(self, st: _GroupState, pkt: DataPacket, late: bool, no: int = -1) -> None:
+    def _emit(self, st: _GroupState, pkt: DataPacket, late: bool, no: int = -1,
+              wall: float = -float("inf")) -> None:
         # decode_packet checked the shape, rate and time, and _push the channel count: the
         # block is built without validating it again (the hot path of the receiver)
         block = Block.trusted(st.layout.group, pkt.seq + st.seq_offset, pkt.t0_ns, pkt.rate_hz,
@@ -833,6 +865,7 @@ class PacketAssembler:
         d = block.end_ns - block.t0_ns
         st.dmax_ns = d if st.dmax_ns is None else max(st.dmax_ns, d)
         st.last_fit_no = max(st.last_fit_no, no)
+        st.last_fit_wall = max(st.last_fit_wall, wall)
         st.last_end_ns = block.end_ns
         st.recent[pkt.seq] = pkt.crc32
         if len(st.recent) > self._history:

@@ -134,17 +134,80 @@ def test_a_hostile_layout_is_a_conflict_and_a_real_layout_change_a_new_group():
     _same_blocks(res.blocks, pieces)
     assert {b.group for b in res.blocks} == {"accel"}
     assert asm.stats.layout_conflicts == 1 and asm.stats.layout_changes == 0
-    # the sender restarts with four channels: announced, data, announced again
+    # the sender restarts with four channels: announced, data, announced again a second
+    # later (as a sender does), the old layout silent since
     asm = PacketAssembler()
     four = _layout(names=("a", "b", "c", "d"))
     _, dgs4 = _stream(n_packets=50, n_ch=4, seed=2, t0_ns=10**10)
-    stream = [encode_layout(real)] + dgs[:100] + [encode_layout(four)] + dgs4[:10] + \
-        [encode_layout(four)] + dgs4[10:]
-    res = _feed_all(asm, stream)
+    timed = [(encode_layout(real), 0.0)] + [(d, 0.001 * (k + 1)) for k, d in
+                                            enumerate(dgs[:100])]
+    timed += [(encode_layout(four), 0.5)] + [(d, 0.5 + 0.02 * (k + 1)) for k, d in
+                                             enumerate(dgs4[:10])]
+    timed += [(encode_layout(four), 1.5)] + [(d, 1.5 + 0.02 * (k + 1)) for k, d in
+                                             enumerate(dgs4[10:])]
+    for d, t in timed:
+        asm.feed(d, t)
+    asm.flush()
+    res = asm.drain()
     groups = [b.group for b in res.blocks]
     assert groups == ["accel"] * 100 + ["accel__layout2"] * 50
     assert asm.stats.layout_changes == 1 and asm.stats.malformed == 0
     assert asm.layouts[1].channel_names == ("a", "b", "c", "d")
+
+
+def test_forged_runs_do_not_move_a_live_stream():
+    """Review of row 12: two contiguous forged packets far ahead, or three going back,
+    confirmed a switch by their arrival order alone. A run moves the stream only once the
+    old trajectory has been silent for window_s of wall time."""
+    pieces, dgs = _stream(n_packets=300)
+    ahead = [encode_data(1, 10**6 + k, 10**12 + k * 20_000_000, 1000.0,
+                         np.zeros((20, 3), np.float32)) for k in range(2)]
+    back = [encode_data(1, k, k * 20_000_000, 1000.0, np.ones((20, 3), np.float32))
+            for k in range(3)]
+    stream = dgs[:100] + ahead + dgs[100:200] + back + dgs[200:]
+    asm = PacketAssembler([_layout()])
+    res = _feed_all(asm, stream, dt=2e-3)  # a live stream: a packet every 2 ms
+    _same_blocks(res.blocks, pieces)
+    st = asm.stats
+    assert (st.lost, st.late, st.restarts, st.implausible + st.duplicated) == (0, 0, 0, 5)
+
+
+def test_one_forged_packet_at_a_sender_pause_stays_apart():
+    """Review of row 12: a forged packet placed where the old trajectory puts it, during a
+    pause of the sender, was delivered and made a bogus restart."""
+    pieces, dgs = _stream(n_packets=200)
+    after = [encode_data(1, 100 + i, p.t0_ns + 20 * 10**9, p.rate_hz, p.data)
+             for i, p in enumerate(pieces[100:])]
+    forged = encode_data(1, 103, pieces[103].t0_ns, 1000.0, np.full((20, 3), 7, np.float32))
+    asm = PacketAssembler([_layout()])
+    timed = [(d, k * 0.002) for k, d in enumerate(dgs[:100])] + [(forged, 0.3)] + \
+        [(d, 2.0 + k * 0.002) for k, d in enumerate(after)]
+    for d, t in timed:
+        asm.feed(d, t)
+    asm.flush()
+    res = asm.drain()
+    assert [b.t0_ns for b in res.blocks] == [p.t0_ns for p in pieces[:100]] + \
+        [p.t0_ns + 20 * 10**9 for p in pieces[100:]]
+    assert asm.stats.restarts == 0 and asm.stats.lost == 0
+    assert not any(np.all(b.data == 7) for b in res.blocks)
+
+
+def test_forged_layouts_back_to_back_and_a_borrowed_group_name():
+    """Review of row 12: two identical forged layouts in a row were adopted (the group lost
+    its channels), and a new group id naming an existing group was delivered as it."""
+    pieces, dgs = _stream(n_packets=200)
+    real, fake = _layout(), _layout(names=("x", "y", "z"))
+    other = _layout(gid=9, group="accel")  # another id claims the group's name
+    asm = PacketAssembler()
+    stream = [encode_layout(real)] + dgs[:100] + [encode_layout(fake)] * 2 + \
+        [encode_layout(other), encode_data(9, 0, 0, 1000.0, np.zeros((20, 3), np.float32)),
+         encode_data(9, 1, 20_000_000, 1000.0, np.zeros((20, 3), np.float32))] + dgs[100:]
+    res = _feed_all(asm, stream)
+    real_blocks = [b for b in res.blocks if b.group == "accel"]
+    _same_blocks(real_blocks, pieces)
+    assert asm.stats.layout_changes == 0 and asm.stats.layout_conflicts == 2
+    assert {b.group for b in res.blocks} <= {"accel", "accel__id9"}
+    assert asm.layouts[1].channel_names == ("a", "b", "c")
 
 
 def test_one_bound_on_packets_of_unknown_groups():
