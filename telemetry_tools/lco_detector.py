@@ -157,7 +157,7 @@ class _Episode:
     frequency_hz: float
     t_onset_ns: int
     primary: str                                 # the channel that declared it first
-    tracks: set = field(default_factory=set)     # (group key, track) in LCO now
+    tracks: dict = field(default_factory=dict)   # (group key, track) in LCO now -> channel
     peaks: dict = field(default_factory=dict)    # channel -> peak amplitude (g)
 
 
@@ -305,7 +305,7 @@ class LcoDetector:
                 build = self._onset_builder(state, f_sigma, a_sigma, divergent > 0.5)
                 self.context.when_available(state.t_onset_ns, self._hinge or (), build,
                                             known_ns=state.declared_ns)
-            ep.tracks.add((key, tr))
+            ep.tracks[(key, tr)] = ch
             ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), amp)
             self._episodes[(key, tr)] = ep
             return None
@@ -334,8 +334,12 @@ class LcoDetector:
         """A track's LCO ended; the episode's ``lco_end`` when it was its last track."""
         ep = self._episodes.pop((key, tr), None)
         if ep is None:
-            ep = _Episode(f, onset_ns, ch, set(), {ch: peak})
-        ep.tracks.discard((key, tr))
+            ep = _Episode(f, onset_ns, ch, {}, {ch: peak})
+        ep.tracks.pop((key, tr), None)
+        if ep.tracks and ch == ep.primary and ch not in ep.tracks.values():
+            # the first channel has ended while the oscillation goes on: its largest
+            # remaining channel now speaks for it (growth is reported there)
+            ep.primary = max(set(ep.tracks.values()), key=lambda c: (ep.peaks.get(c, 0.0), c))
         ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), peak)
         if ep.tracks:
             return None

@@ -22,6 +22,7 @@ import numpy as np
 
 from .blocks import Block
 from .events import Event, EventKind, Severity
+from .errors import ConfigError
 from .pipeline import Pipeline, PipelineConfig
 
 __all__ = ["Sink", "QueuedSink", "Monitor", "MonitorReport", "LIVE_HOLD_S", "open_source",
@@ -34,16 +35,12 @@ __all__ = ["Sink", "QueuedSink", "Monitor", "MonitorReport", "LIVE_HOLD_S", "ope
 LIVE_HOLD_S = 2.0
 
 
-def link_delay_excess(pairs: np.ndarray) -> np.ndarray:
+def link_delay_excess(pairs: np.ndarray, pace: float = 1.0) -> np.ndarray:
     """Link delay of each block above the smallest, from ``(arrival wall s, data end s)``
-    rows: arrival minus data time at the stream's own pace (a replay at 8x, a sender at
-    4x: the pace is the data time over the wall time across the rows), less its minimum.
-    The sender and ground clocks are not synchronised, so only the excess is known."""
-    arr, t = pairs[:, 0], pairs[:, 1]
-    span = arr[-1] - arr[0]
-    pace = (t[-1] - t[0]) / span if len(arr) > 1 and span > 0.5 else 1.0
-    pace = pace if pace > 0 else 1.0
-    lag = arr - t / pace
+    rows: arrival minus data time at the stream's pace (``pace`` times real time: 1 for a
+    live link, a replay's own speed), less its minimum. The sender and ground clocks are
+    not synchronised, so only the excess is known; a delay that grows shows as it grows."""
+    lag = pairs[:, 0] - pairs[:, 1] / pace
     return lag - lag.min()
 
 
@@ -239,6 +236,7 @@ class Monitor:
         self.n_samples = 0
         self.detector_errors = 0
         self.monitor_errors = 0
+        self._config_refused: tuple | None = None  # (channels, why) the config was refused
         self._recording_failure_told = False
         if recorder is not None and hasattr(source, "on_gap"):
             source.on_gap = self._on_gap
@@ -319,7 +317,17 @@ class Monitor:
 
     def _detect(self, block: Block) -> list[Event]:
         if self.pipeline is None:
-            self.pipeline = Pipeline(self.source.registry, self.config, max_hold_s=self.max_hold_s)
+            reg = self.source.registry
+            names = tuple(sorted(s.name for s in reg))
+            if self._config_refused is not None and self._config_refused[0] == names:
+                return []  # said once; tried again when the stream's channels change
+            try:
+                self.pipeline = Pipeline(reg, self.config, max_hold_s=self.max_hold_s)
+            except ConfigError as exc:  # a configured channel the stream does not carry
+                self._config_refused = (names, str(exc))
+                return [Event(EventKind.LINK, block.t0_ns, "monitor", Severity.WARNING, (),
+                              f"detectors not running: {exc}; every sample is still "
+                              f"recorded (tried again when the stream's channels change)")]
         try:
             return self.pipeline.process(block)
         except Exception as exc:  # bad data must not stop the monitor: say it, go on
@@ -328,6 +336,15 @@ class Monitor:
                           block.channels[:1], f"detectors failed on a block of group "
                           f"{block.group!r} ({type(exc).__name__}: {exc}); block recorded, "
                           f"detection goes on")]
+
+    def _pace(self) -> float:
+        """How many times real time the source runs: a replay's or a simulation's own
+        speed; 1 for a live link (a telemetry stream is real time)."""
+        control = getattr(self.source, "control", None)
+        if control is not None:
+            return float(control.speed)
+        speed = getattr(self.source, "_speed", None)
+        return float(speed) if speed else 1.0
 
     def status(self, arrival_wall_s: float = 0.0, ended: bool = False):
         """The monitor's state now (see :class:`~telemetry_tools.live_state.MonitorStatus`)."""
@@ -340,7 +357,7 @@ class Monitor:
         t = p.context.now_ns if p is not None else None
         delay = p95 = 0.0
         for d in self._delays.values():
-            excess = link_delay_excess(np.asarray(d))
+            excess = link_delay_excess(np.asarray(d), self._pace())
             delay = max(delay, float(excess[-1]))
             p95 = max(p95, float(np.percentile(excess, 95)))
         rec = self.recorder

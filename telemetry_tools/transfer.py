@@ -51,7 +51,9 @@ class LinkRecorder:
     A recording that fails (a full disk, a file gone) never raises into the live loop:
     writing stops, :attr:`error` says why, and what could not be written is counted
     (:attr:`n_unrecorded_samples`, :attr:`n_unrecorded_events`), so that detection and
-    alarms go on and the loss is shown. A block the file cannot take (a channel the
+    alarms go on and the loss is shown. (What the recorder had buffered but not yet flushed
+    when the disk filled, up to its flush interval of a second, is counted as recorded and
+    is missing from the file: ``lco recover`` keeps every complete chunk.) A block the file cannot take (a channel the
     registry does not know) is counted and skipped; recording goes on.
 
     Parameters

@@ -162,16 +162,17 @@ return out;"""
 
 
 def _joins(traces, bin_s):
-    """Segments joining two drawn points more than two bins apart (adjacent bins' points
-    are less than two bins apart; a gap marker is a null y)."""
+    """Segments joining two drawn points whose bins are not the same or adjacent (a bin
+    skipped is a line across data the page lacks; a gap marker is a null y). Points are at
+    their samples' times (0.1 ms rounding), so a bin's index is floor(x / bin_s)."""
     bad = []
     for cid, chart in traces.items():
         for t in chart["traces"]:
             x = np.array(t["x"], dtype=float)
             y = np.array([np.nan if v is None else v for v in t["y"]], dtype=float)
             ok = np.isfinite(y[:-1]) & np.isfinite(y[1:])
-            dx = np.diff(x)
-            for i in np.flatnonzero(ok & (dx > 2 * bin_s + 1e-3)):
+            k = np.floor((x + 5e-5) / bin_s)
+            for i in np.flatnonzero(ok & (np.diff(k) > 1)):
                 bad.append((cid, t["name"], x[i], x[i + 1]))
     return bad
 
@@ -190,12 +191,20 @@ def test_no_invented_lines_with_the_cpu_loaded_and_a_reload_draws_the_same():
         def watch(drv, mon, state):
             from selenium.webdriver.support.ui import WebDriverWait
 
-            bad, samples = [], 0
+            bad, samples, shown = [], 0, []
             while mon.is_alive():  # the whole flight, checked every second
                 traces = drv.execute_script(_TRACES_JS)
                 bad += _joins(traces, bin_s)
                 samples += bool(traces)
+                shown.append((_text(drv, "link"), _text(drv, "guidance")))
                 time.sleep(1.0)
+            # row 3 through the page: while the link says NO DATA (the monitor waiting out
+            # its idle timeout), the guidance says so too, never a live ZERO LOAD
+            quiet = [g for link, g in shown if link.startswith("NO DATA for")
+                     and float(link.split()[3]) >= 2.5]
+            assert quiet, shown[-8:]
+            live = ("ZERO LOAD", "TOO FAST", "APPROACHING", "MOVING AWAY")
+            assert not [g for g in quiet if g.startswith(live)], quiet
             # the stream has ended: once the live page has caught up, reload and compare
             WebDriverWait(drv, 60).until(lambda d: _text(d, "link").startswith("NO DATA"))
             time.sleep(3.0)

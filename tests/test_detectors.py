@@ -497,3 +497,30 @@ def test_live_hold_never_reports_stale_flight_values(flight_a):
             assert e.value("nz").value == pytest.approx(r.value("nz").value, abs=1e-9)
         else:
             assert "[no flight data at this time]" in e.message
+
+
+def test_growth_is_reported_after_the_first_channel_of_an_oscillation_ends():
+    """Review of row 8: growth was said only on the episode's first channel, so if that
+    one went quiet while the oscillation grew elsewhere no lco_growth WARNING came."""
+    from telemetry_tools.lco_detector import LcoDetector
+
+    rng = np.random.default_rng(12)
+    rate = 2000.0
+    t = np.arange(int(16 * rate)) / rate
+    s = np.sin(2 * np.pi * 10 * t)
+    a = np.where((t > 2.0) & (t < 6.0), 0.3 * s, 0.0)   # the first to qualify, then quiet
+    amp_b = np.where(t > 2.3, 0.25 * np.minimum(1 + np.clip(t - 7.0, 0, None) / 2, 3.0), 0.0)
+    b = amp_b * s                                         # later, then grows to 3x
+    x = np.column_stack([a, b]) + 0.005 * rng.standard_normal((len(t), 2))
+    det = LcoDetector(acceleration_channels=("acc_a_g", "acc_b_g"))
+    ev = []
+    for k in range(0, len(t), 100):
+        ev += det.process(Block("fast", k, int(k * 1e9 / rate), rate, ("acc_a_g", "acc_b_g"),
+                                x[k:k + 100].astype(np.float32)), None)
+    ev += det.finish()
+    onsets = [e for e in ev if e.kind.value == "lco_onset"]
+    growth = [e for e in ev if e.kind.value == "lco_growth"]
+    assert len(onsets) == 1 and onsets[0].channels == ("acc_a_g",)
+    assert growth and all(e.channels == ("acc_b_g",) for e in growth)
+    ends = [e for e in ev if e.kind.value == "lco_end"]
+    assert len(ends) == 1 and ends[0].channels == ("acc_b_g", "acc_a_g")

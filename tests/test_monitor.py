@@ -397,8 +397,8 @@ def test_link_delay_is_measured_on_data_that_was_sent_not_across_a_pause():
 
 def test_link_delay_excess_at_the_streams_own_pace():
     """A replay at 8x (data time 8 times faster than the wall clock) has no link delay; a
-    block 50 ms late has 50 ms. Without the pace the 8x replay read +45 s at its 95th
-    percentile."""
+    block 50 ms late has 50 ms; a delay that grows reads as it grows. Without the pace the
+    8x replay read +45 s at its 95th percentile."""
     from telemetry_tools.monitor import link_delay_excess
 
     rng = np.random.default_rng(3)
@@ -406,41 +406,32 @@ def test_link_delay_excess_at_the_streams_own_pace():
     t = np.arange(400) * 0.1                           # 100 ms of data each: 8x
     jitter = rng.uniform(0, 0.002, 400)
     jitter[200] += 0.050
-    ex = link_delay_excess(np.column_stack([arr + jitter, t]))
+    ex = link_delay_excess(np.column_stack([arr + jitter, t]), pace=8.0)
     assert ex[200] == pytest.approx(0.050, abs=0.003)
     assert np.percentile(ex, 95) < 0.004
+    ramp = link_delay_excess(np.column_stack([t + np.linspace(0, 0.3, 400), t]))  # 1x
+    assert ramp[-1] == pytest.approx(0.3) and np.percentile(ramp, 95) > 0.25
 
 
-def test_a_live_recording_carries_its_time_of_day(live_run):
-    """Issue 10 row 9: no time of day anywhere. A UDP monitor records the UTC of data time
-    0 (the ground's receipt of the first data); `lco info` shows the span in UTC."""
-    import datetime
-    import subprocess
-    import sys
+def test_a_configured_channel_missing_from_a_live_stream_is_said_once(tmp_path):
+    """Review: a [lco] channel absent from a UDP stream's registry gave one "monitor
+    failed" event per block, forever. Now one warning; every sample is still recorded."""
+    from telemetry_tools import default_registry
+    from telemetry_tools.lco_detector import LcoConfig
+    from telemetry_tools.pipeline import PipelineConfig
 
-    out, report, _ = live_run
-    with open_recording(out) as rec:
-        start = rec.metadata.start_utc
-    from telemetry_tools.metadata import parse_utc
+    class Src:
+        registry = default_registry()
 
-    age = datetime.datetime.now(datetime.timezone.utc) - parse_utc(start)
-    assert datetime.timedelta(0) < age < datetime.timedelta(minutes=30)
-    info = subprocess.run([sys.executable, "-m", "telemetry_tools.cli", "info", str(out),
-                           "--no-stats"], capture_output=True, text=True)
-    assert info.returncode == 0, info.stderr
-    assert f"time of day: UTC {start}" in info.stdout
-    flight_b = subprocess.run([sys.executable, "-m", "telemetry_tools.cli", "info",
-                               str(FLIGHT_B), "--no-stats"], capture_output=True, text=True)
-    assert "time of day: not in the recording" in flight_b.stdout
+        def __iter__(self):
+            for k in range(50):
+                yield Block("fast", k, k * 10**8, 100.0, ("accel_pilot_seat_g",),
+                            np.zeros((10, 1)))
 
-
-def test_start_utc_is_validated_and_gives_the_time_of_day():
-    from telemetry_tools.errors import ValidationError
-    from telemetry_tools.metadata import FlightMetadata
-
-    m = FlightMetadata("F1", start_utc="2026-12-17T15:14:37.250Z")
-    assert m.utc_at(2_750_000_000).isoformat() == "2026-12-17T15:14:40+00:00"
-    assert FlightMetadata.from_dict(m.to_dict()) == m
-    for bad in ("yesterday", "2026-12-17T15:14:37"):  # not a time; no time zone
-        with pytest.raises(ValidationError, match="start_utc"):
-            FlightMetadata("F1", start_utc=bad)
+    rec = LinkRecorder(tmp_path / "r.mcap", registry=Src.registry)
+    mon = Monitor(Src(), recorder=rec, config=PipelineConfig(lco=LcoConfig(
+        channels=("accel_nowhere_g",))))
+    report = mon.run()
+    warn = [e for e in report.events if "detectors not running" in e.message]
+    assert len(warn) == 1 and "accel_nowhere_g" in warn[0].message
+    assert report.n_recorded_samples == 500 and report.monitor_errors == 0

@@ -91,6 +91,7 @@ def install_error_handlers(server) -> None:
             # the request did not have the shape Dash expects
             _LOG.warning("dashboard: 400 for %s %s (%s: %s)", request.method, request.path,
                          type(exc).__name__, str(exc)[:200])
+            _LOG.debug("dashboard: the 400's traceback", exc_info=exc)  # for a developer
             return "400 Bad Request\n", 400, {"Content-Type": "text/plain"}
         _LOG.error("dashboard: error on %s %s", request.method, request.path, exc_info=exc)
         return "500 Internal Server Error\n", 500, {"Content-Type": "text/plain"}

@@ -114,5 +114,7 @@ def page(replay_panel, fast_charts, slow_charts, *, update_ms: int, slow_ms: int
         # what the browser then holds
         dcc.Store(id="stream"), dcc.Store(id="stream-done"),
         dcc.Store(id="seen-slow", data=[-1, None]),
+        # the value the replay slider was last given to follow the replay (per browser)
+        dcc.Store(id="slider-followed"),
         *busy_stores,
     ], style={"fontFamily": "sans-serif", "margin": "6px 10px"})

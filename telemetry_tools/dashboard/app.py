@@ -131,7 +131,6 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
     cache: dict = {}
     lock = threading.Lock()
     figure_ids = itertools.count(1)  # each full strip-chart figure gets its own id
-    followed: dict = {}  # the value the slider was last given to follow the replay
 
     def cached(part, version, window_s, fn):
         with lock:
@@ -167,9 +166,13 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         holes = set(applied.get("holes") or ())
         if seen.get("v") == version and seen.get("w") == window_s and \
                 seen.get("p") == picked and not holes:
-            # nothing new; the link line still ages (a stale link must show)
-            link = fg.link_view(state.latest_status, time.monotonic())
-            return ([dash.no_update] * (len(FAST_CHARTS) + 5)
+            # nothing new; the link line and the guidance still age (a stale link, and a
+            # guidance that no longer holds, must show)
+            now = time.monotonic()
+            g_text, g_style = guidance_parts(state, registry_of(), now)
+            link = fg.link_view(state.latest_status, now)
+            return ([dash.no_update] * (len(FAST_CHARTS) + 1) + [g_text, g_style]
+                    + [dash.no_update] * 2
                     + [link, dash.no_update, r_text, dash.no_update, dash.no_update, False])
         have = {cid: h for cid, h in (applied.get("charts") or {}).items() if cid not in holes}
         f = render_fast(state, window_s, registry_of(), have, time.monotonic(), shown,
@@ -196,7 +199,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                      Output("events", "columns"), Output("seen-slow", "data"),
                      Output("busy-slow", "data", allow_duplicate=True)]
                   + [Output(f"{cid}-channels", "options") for cid in FAST_CHARTS]
-                  + [Output("replay-slider", "value")],
+                  + [Output("replay-slider", "value"), Output("slider-followed", "data")],
                   Input("go-slow", "data"), State("window", "value"),
                   State("seen-slow", "data"), prevent_initial_call=True)
     def _update_slow(_n, window_s, seen):
@@ -204,11 +207,9 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         # the replay slider follows the position (its own seek ignores this: see _seek)
         pos = replay.status().position_ns if replay is not None else None
         slider = dash.no_update if pos is None else round(pos / 1e9, 1)
-        if pos is not None:
-            followed["s"] = slider
         if seen and seen[0] == version and seen[1] == window_s:
             return [dash.no_update] * (len(SLOW_CHARTS) + 4) + [False] + [dash.no_update] * len(
-                FAST_CHARTS) + [slider]
+                FAST_CHARTS) + [slider, slider]
         chans = panel_channels(state.channels(), registry_of())
         options = [[{"label": c, "value": c} for c in chans[_PANEL[cid]]] for cid in FAST_CHARTS]
         out = cached("slow", version, window_s, render_slow)
@@ -217,7 +218,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         st = state.latest_status
         cols = [{"name": c, "id": c} for c in EVENT_COLUMNS
                 if c != "utc" or (st is not None and st.start_utc)]
-        return out + [tips, cols, [version, window_s], False] + options + [slider]
+        return out + [tips, cols, [version, window_s], False] + options + [slider, slider]
 
     for tick, go, busy in (("tick", "go", "busy"), ("tick-slow", "go-slow", "busy-slow")):
         app.clientside_callback(
@@ -248,10 +249,11 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         @app.callback(Output("replay-seek-to", "value"),
                       [Input("replay-seek-to", "value"), Input("replay-slider", "value"),
                        Input("replay-back", "n_clicks"), Input("replay-fwd", "n_clicks")],
-                      prevent_initial_call=True)
-        def _seek(to_s, slider_s, _b, _f):
+                      State("slider-followed", "data"), prevent_initial_call=True)
+        def _seek(to_s, slider_s, _b, _f, followed_s):
+            # followed_s: the value this browser's slider was given to follow the replay
             seek_replay(replay, dash.ctx.triggered_id, to_s=to_s, slider_s=slider_s,
-                        followed_s=followed.get("s"))
+                        followed_s=followed_s)
             return dash.no_update
 
     @app.callback(Output("ack", "n_clicks"), Input("ack", "n_clicks"), prevent_initial_call=True)
@@ -500,6 +502,8 @@ def apply_stream(held: dict, figure: dict | None, extend: dict | None) -> dict:
         return held
     held["x"], held["y"], held["bins"] = list(held["x"]), list(held["y"]), dict(held["bins"])
     for k, nm in enumerate(extend["names"]):
+        if nm not in held["names"] or nm not in held["bins"]:
+            continue  # as the browser does: a trace it does not draw
         j = held["names"].index(nm)
         have, frm, to = held["bins"][nm], extend["from"][k], extend["to"][k]
         x, y = list(extend["x"][k]), list(extend["y"][k])
@@ -576,15 +580,25 @@ def render_fast(state: LiveState, window_s: float, registry,
     charts = tuple(charts)
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
                                           round(t_end / 1e9, 4)]
+    g_text, g_style = guidance_parts(state, registry, now_s)
+    av = fg.alarm_view(state.alarm)
+    a_style = dict(_BANNER) if av.visible else {"display": "none"}
+    return FastRender(charts, x_range, g_text, g_style, av.text, a_style,
+                      fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v})
+
+
+def guidance_parts(state: LiveState, registry, now_s: float | None) -> tuple[str, dict]:
+    """The guidance bar's text and style now: it ages with the wall clock (stale past
+    :data:`~.figures.STALE_AFTER_S` without data), so it is drawn at every tick, also when
+    nothing new has arrived."""
+    hm = panel_channels(state.channels(), registry)["hinge_moment"]
+    status = state.latest_status
+    g = status.guidance.get(hm[0]) if status is not None and hm else None
     age = (now_s - status.arrival_wall_s) if (status is not None and now_s is not None
                                                and status.arrival_wall_s) else None
     gv = fg.guidance_view(g, age, ended=status is not None and status.ended)
-    av = fg.alarm_view(state.alarm)
-    g_style = {"fontSize": "20px", "padding": "8px", "color": "white", "background": gv.colour,
-               "borderRadius": "4px", "margin": "6px 0"}
-    a_style = dict(_BANNER) if av.visible else {"display": "none"}
-    return FastRender(charts, x_range, gv.text, g_style, av.text, a_style,
-                      fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v})
+    return gv.text, {"fontSize": "19px", "padding": "6px 8px", "color": "white",
+                     "background": gv.colour, "borderRadius": "4px", "margin": "4px 0"}
 
 
 def render_slow(state: LiveState, window_s: float, registry) -> list:
