@@ -417,8 +417,8 @@ def test_main_view_fits_a_1920x1080_screen_and_the_panels_say_why_they_are_empty
         wait.until(lambda d: float(d.find_element(
             "css selector", "#replay-slider [role=slider]").get_attribute("aria-valuenow")
             or 0) > 20)
-        pos = ctl.position_ns / 1e9
         val = float(drv.find_element("css selector", "#replay-slider [role=slider]")
                     .get_attribute("aria-valuenow"))
+        pos = ctl.position_ns / 1e9  # read after the slider: the replay goes on meanwhile
         # it followed (never ahead of the replay; how far behind depends on the machine)
         assert 20 < val <= pos + 0.5 and ctl.status().n_seeks == 0  # and made no seek
