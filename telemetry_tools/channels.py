@@ -15,7 +15,8 @@ from typing import Iterable, Iterator, Mapping
 
 from .errors import UnknownChannelError, ValidationError
 
-__all__ = ["ChannelSpec", "ChannelRegistry", "default_registry", "QUANTITIES"]
+__all__ = ["ChannelSpec", "ChannelRegistry", "default_registry", "QUANTITIES", "ROLES",
+           "RoleMap", "resolve_roles"]
 
 #: Physical quantities a channel may measure. Kept small on purpose: a detector selects its
 #: inputs by quantity (every ``hinge_moment`` channel, every ``acceleration`` channel).
@@ -59,6 +60,9 @@ class ChannelSpec:
         Nominal sample rate; the rate actually recorded is carried by each block.
     description : str
         Free text: sensor, position, sign convention.
+    role : str
+        What the detectors use it for, one of :data:`ROLES` (``nz``, ``q``, ...), or ""
+        (found by quantity and name, see :func:`resolve_roles`).
     """
 
     name: str
@@ -66,6 +70,7 @@ class ChannelSpec:
     quantity: str = "other"
     rate_hz: float = 0.0
     description: str = ""
+    role: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
@@ -82,6 +87,9 @@ class ChannelSpec:
                 f"channel {self.name!r}: quantity {self.quantity!r} is not one of "
                 f"{sorted(QUANTITIES)}"
             )
+        if self.role and self.role not in ROLES:
+            raise ValidationError(f"channel {self.name!r}: role {self.role!r} is not one of "
+                                  f"{sorted(ROLES)}")
         rate = float(self.rate_hz)
         if not math.isfinite(rate) or rate < 0:
             raise ValidationError(
@@ -90,13 +98,17 @@ class ChannelSpec:
         object.__setattr__(self, "rate_hz", rate)
 
     def to_dict(self) -> dict:
-        """Plain-dict form used in file headers and packets."""
-        return asdict(self)
+        """Plain-dict form used in file headers and packets (no ``role`` key when it is
+        empty: recordings written before roles existed stay byte for byte the same)."""
+        d = asdict(self)
+        if not d["role"]:
+            del d["role"]
+        return d
 
     @classmethod
     def from_dict(cls, data: Mapping) -> "ChannelSpec":
         """Inverse of :meth:`to_dict`; unknown keys are rejected."""
-        allowed = {"name", "unit", "quantity", "rate_hz", "description"}
+        allowed = {"name", "unit", "quantity", "rate_hz", "description", "role"}
         extra = set(data) - allowed
         if extra:
             raise ValidationError(
@@ -231,3 +243,82 @@ def default_registry() -> ChannelRegistry:
         ChannelSpec(name=n, unit=u, quantity=q, rate_hz=r, description=d)
         for n, u, q, r, d in _STANDARD
     )
+
+
+#: Roles the detectors find channels by: role -> (quantity, standard name, context key,
+#: name pattern used to choose among several channels of the quantity). The context key
+#: is the name under which the flight condition is kept (and the unit it is kept in).
+ROLES = {
+    "nz": ("load_factor", "nz_g", r"(^|[_.\-])(nz|n_z|load_?factor)($|[_.\-])|^nz"),
+    "q": ("pressure", "dynamic_pressure_pa",
+          r"(^|[_.\-])(q|qbar|qc|qdyn|pdyn|dyn(amic)?[_.\-]?(press(ure)?)?)($|[_.\-])|^q"),
+    "mach": ("mach", "mach", r"mach"),
+    "cas": ("airspeed", "cas_kt", r"(^|[_.\-])(k?cas|vcas|vc|k?ias|calibrated)($|[_.\-])|^k?cas"),
+    "altitude": ("altitude", "altitude_ft", r"alt|(^|[_.\-])hp($|[_.\-])"),
+    "excitation": ("", "excitation_cmd_deg", r"exc|sweep|(^|[_.\-])(fcs[_.\-]?)?cmd($|[_.\-])"),
+}
+
+
+@dataclass(frozen=True)
+class RoleMap:
+    """Which channel plays each role (None: no channel does), and why not when unsure.
+
+    Attributes
+    ----------
+    channels : dict
+        role -> channel name or None.
+    notes : tuple of str
+        A role with several candidates and nothing to choose between them.
+    """
+
+    channels: Mapping[str, str | None]
+    notes: tuple[str, ...] = ()
+
+    def get(self, role: str) -> str | None:
+        return self.channels.get(role)
+
+
+def resolve_roles(registry: ChannelRegistry) -> RoleMap:
+    """Find each role's channel in a stream: a channel given that ``role``; else the standard
+    name (``nz_g``, ``dynamic_pressure_pa``, ...); else the one channel of the role's
+    quantity, or among several the one whose name says it (``qbar_Pa``, ``KCAS``,
+    ``FCS_EXC_CMD``); else none, with a note when several are equally likely.
+
+    Raises
+    ------
+    ValidationError
+        Two channels are given the same role.
+    """
+    import re
+
+    out, notes = {}, []
+    specs = list(registry)
+    for role, (quantity, standard, pattern) in ROLES.items():
+        given = [s.name for s in specs if s.role == role]
+        if len(given) > 1:
+            raise ValidationError(f"channels {given} are all given role {role!r}: one "
+                                  "channel per role")
+        if given:
+            out[role] = given[0]
+            continue
+        # a channel given another role does not play this one
+        free = [s for s in specs if not s.role]
+        if any(s.name == standard for s in free):
+            out[role] = standard
+            continue
+        if quantity:
+            cand = [s for s in free if s.quantity == quantity]
+        else:  # the excitation command has no quantity of its own: the name must say it
+            cand = [s for s in free if s.quantity not in ("hinge_moment", "acceleration")
+                    and re.search(pattern, s.name, re.IGNORECASE)]
+        if len(cand) > 1:
+            named = [s for s in cand if re.search(pattern, s.name, re.IGNORECASE)]
+            cand = named if named else cand
+        if len(cand) == 1:
+            out[role] = cand[0].name
+        else:
+            out[role] = None
+            if cand:
+                notes.append(f"role {role!r}: channels {[s.name for s in cand]} could each be "
+                             f"it; give one role = \"{role}\" in the units map")
+    return RoleMap(out, tuple(notes))

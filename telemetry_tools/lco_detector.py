@@ -82,8 +82,10 @@ class LcoConfig:
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
         Memory of the background minimum tracker (1 s segments).
-    excitation_channel, excitation_ringdown_s : str, float
-        The FCS command; nothing is declared while it is active or this long after it.
+    excitation_channel, excitation_ringdown_s : str or None, float
+        The FCS command (None: the stream's channel of role ``excitation``, see
+        :func:`~telemetry_tools.channels.resolve_roles`); nothing is declared while it is
+        active or this long after it.
     gap_bridge_s : float
         Longest hole (gap or masked samples) that keeps the run of cycles.
     end_cycles, end_fraction : int, float
@@ -107,7 +109,7 @@ class LcoConfig:
     relaxed_cycles: int = 10
     envelope_cv: float = 0.12
     background_s: float = 20.0
-    excitation_channel: str = "excitation_cmd_deg"
+    excitation_channel: str | None = None
     excitation_ringdown_s: float = 3.0
     gap_bridge_s: float = 0.25
     end_cycles: int = 4
@@ -214,7 +216,8 @@ class LcoDetector:
 
     def __init__(self, config: LcoConfig | None = None, context: FlightContext | None = None,
                  acceleration_channels: tuple[str, ...] = (),
-                 hinge_keys: tuple[str, str] | None = None):
+                 hinge_keys: tuple[str, str] | None = None,
+                 excitation_channel: str | None = "excitation_cmd_deg"):
         """
         Parameters
         ----------
@@ -227,11 +230,15 @@ class LcoDetector:
             The context series of the smoothed hinge moment and of its near-zero band, as
             a :class:`ZeroCrossingDetector` publishes them (``published_keys``); an onset
             then says whether the surface was unloaded. None: onsets carry no hinge moment.
+        excitation_channel : str, optional
+            The excitation command found by role (used when ``config.excitation_channel``
+            is None).
         """
         self.config = config or LcoConfig()
         self.context = context if context is not None else FlightContext()
         self._accel = tuple(acceleration_channels)
         self._hinge = hinge_keys
+        self._exc_channel = self.config.excitation_channel or excitation_channel
         self._groups: dict[tuple[str, tuple[str, ...]], _GroupTracks] = {}
         self._expected: dict[str, int] = {}
         self._excitation = ExcitationLog()
@@ -395,6 +402,6 @@ class LcoDetector:
         return events + self.context.ready_events(final=True)
 
     def _note_excitation(self, block: Block, t: np.ndarray) -> None:
-        ch = self.config.excitation_channel
-        if ch in block.channels:
+        ch = self._exc_channel
+        if ch is not None and ch in block.channels:
             self._excitation.note(t, block.data[:, block.channels.index(ch)])

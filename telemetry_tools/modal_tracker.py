@@ -108,7 +108,7 @@ class ModalTrackerConfig:
     ssi_orders: tuple[int, ...] = (8, 10, 12, 14, 16)
     band_kappa: float = 20.0
     coloured_forcing: bool = True
-    excitation_channel: str = "excitation_cmd_deg"
+    excitation_channel: str | None = None
     excitation_ringdown_s: float = 3.0
     decay_delay_s: float = 0.05
     decay_s: float = 3.0
@@ -209,8 +209,11 @@ class ModalTracker:
     MAX_KEEP_S = 600.0
 
     def __init__(self, config: ModalTrackerConfig, context: FlightContext | None = None,
-                 acceleration_channels: tuple[str, ...] = ()):
+                 acceleration_channels: tuple[str, ...] = (),
+                 excitation_channel: str | None = "excitation_cmd_deg"):
         self.config = config
+        # the configured command, else the one found by role
+        self._exc_channel = config.excitation_channel or excitation_channel
         self.context = context if context is not None else FlightContext()
         self._accel = tuple(acceleration_channels)
         self._group: str | None = None
@@ -256,9 +259,9 @@ class ModalTracker:
 
     def process(self, block: Block, mask: np.ndarray | None = None) -> list[Event]:
         c = self.config
-        if c.excitation_channel in block.channels:
+        if self._exc_channel is not None and self._exc_channel in block.channels:
             self._excitation.note(block.times_ns(),
-                                  block.data[:, block.channels.index(c.excitation_channel)])
+                                  block.data[:, block.channels.index(self._exc_channel)])
         chans = [ch for ch in block.channels
                  if (ch in c.channels if c.channels is not None else ch in self._accel)]
         if not chans:

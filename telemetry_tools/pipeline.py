@@ -20,12 +20,13 @@ from typing import Iterable
 import numpy as np
 
 from .blocks import Block
-from .channels import ChannelRegistry
+from .channels import ROLES, ChannelRegistry, resolve_roles
 from .data_quality import DataQuality, DataQualityConfig
 from .detector_base import FLIGHT_KEYS, FlightContext
 from .errors import ConfigError
 from .events import Event, EventKind, Severity
 from .lco_detector import LcoConfig, LcoDetector
+from .units import UnitError, factor_to_canonical
 from .zero_crossing import ZeroCrossingConfig, ZeroCrossingDetector
 
 __all__ = ["PipelineConfig", "Pipeline", "run_pipeline", "load_pipeline_config"]
@@ -100,25 +101,49 @@ class Pipeline:
                 raise ConfigError(f"[[zero_crossing]] channel {z.channel!r} is not in the "
                                   f"stream; its hinge-moment channels: "
                                   f"{[s.name for s in registry.by_quantity('hinge_moment')]}")
+        # The flight condition and the excitation command are found by role, whatever
+        # their names (a channel given a role, the standard name, or quantity and name).
+        self.roles = resolve_roles(registry)
+        role_notes = list(self.roles.notes)
+        #: channel -> (context key, factor to the context's unit)
+        self._flight = {}
+        for role, ch in self.roles.channels.items():
+            if ch is None or role == "excitation":
+                continue
+            spec = registry.get(ch)
+            try:
+                factor = factor_to_canonical(spec.quantity, spec.unit, f"channel {ch!r}")
+            except UnitError as exc:
+                role_notes.append(f"{exc}: not used as {role}")
+                continue
+            self._flight[ch] = (ROLES[role][1], factor)
         # Events wait only for series the stream carries or a configured detector fills.
         self.context = FlightContext(set(), max_hold_s)
         self.zero_crossing = [ZeroCrossingDetector(z, self.context) for z in zcs]
-        self.context.expected = {s.name for s in registry} | {
+        self.context.expected = {s.name for s in registry if s.name not in FLIGHT_KEYS} | {
+            k for k, _ in self._flight.values()} | {
             k for z in self.zero_crossing for k in z.published_keys}
+        exc = self.roles.get("excitation")
+        for what, c in (("[lco]", cfg.lco), ("[modal]", cfg.modal)):
+            name = getattr(c, "excitation_channel", None)
+            if name is not None and name not in registry:
+                raise ConfigError(f"{what} excitation_channel {name!r} is not in the stream; "
+                                  f"its channels: {[s.name for s in registry]}")
         self.data_quality = DataQuality(cfg.data_quality)
         accel = tuple(s.name for s in registry.by_quantity("acceleration"))
         # onsets say whether the first (primary) hinge-moment gauge was in its band
         hinge = self.zero_crossing[0].published_keys if self.zero_crossing else None
-        self.lco = LcoDetector(cfg.lco, self.context, accel, hinge) if cfg.lco is not None else None
+        self.lco = LcoDetector(cfg.lco, self.context, accel, hinge, excitation_channel=exc) \
+            if cfg.lco is not None else None
         self.modal = None
         if cfg.modal is not None:
             from .modal_tracker import ModalTracker
 
-            self.modal = ModalTracker(cfg.modal, self.context, accel)
+            self.modal = ModalTracker(cfg.modal, self.context, accel, excitation_channel=exc)
         self.n_blocks = 0
         self._t_first: int | None = None
         #: Why a detector does not run on this stream (said once, at the first block).
-        self.notes = self._notes(registry, accel)
+        self.notes = role_notes + self._notes(registry, accel)
 
     def _notes(self, registry: ChannelRegistry, accel: tuple) -> list[str]:
         cfg = self.config
@@ -173,11 +198,12 @@ class Pipeline:
         mask = self.data_quality.last_mask
         t = block.times_ns()
         held = self.data_quality.last_unmeasured_mask  # a clamped q on the ground is a reading
-        for ch in block.channels:
-            if ch in FLIGHT_KEYS:
-                j = block.channels.index(ch)
+        for j, ch in enumerate(block.channels):
+            if ch in self._flight:
+                key, factor = self._flight[ch]
                 ok = ~held[:, j]
-                self.context.update(ch, t[ok], np.asarray(block.data[ok, j], dtype=float))
+                v = np.asarray(block.data[ok, j], dtype=float)
+                self.context.update(key, t[ok], v * factor if factor != 1.0 else v)
         for det in self.detectors:
             # a clipped oscillation still crosses zero: the LCO detector uses saturated
             # samples (its amplitude is then a lower bound); the others do not

@@ -20,6 +20,12 @@ Mapping file (TOML), every key optional except the unit::
     unit = "N·m"
     quantity = "hinge_moment"
     description = "HT actuator strain-gauge bridge"
+
+    [channels.qbar]          # a column of another name
+    name = "qbar_pa"         # the channel it becomes (a rename)
+    unit = "Pa"
+    quantity = "pressure"
+    role = "q"               # what the detectors use it for (channels.ROLES)
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ import pandas as pd
 
 from ._atomic import atomic_path
 from .blocks import Block
-from .channels import QUANTITIES, ChannelRegistry, ChannelSpec, default_registry
+from .channels import QUANTITIES, ROLES, ChannelRegistry, ChannelSpec, default_registry
 from .errors import ConfigError, TableFormatError, ValidationError
 
 __all__ = ["TableImport", "UnitMapping", "load_unit_mapping", "read_table", "write_table",
@@ -92,10 +98,13 @@ def load_unit_mapping(path: str | os.PathLike) -> UnitMapping:
     for name, spec in doc.get("channels", {}).items():
         if not isinstance(spec, dict):
             raise ConfigError(f"{path}: [channels.{name}] must be a table with at least 'unit'")
-        extra = set(spec) - {"unit", "quantity", "description"}
+        extra = set(spec) - {"unit", "quantity", "description", "role", "name"}
         if extra:
             raise ConfigError(f"{path}: unknown key(s) {sorted(extra)} in [channels.{name}]; "
-                              "allowed: 'unit', 'quantity', 'description'")
+                              "allowed: 'unit', 'quantity', 'description', 'role', 'name'")
+        if spec.get("role", "") and spec["role"] not in ROLES:
+            raise ConfigError(f"{path}: [channels.{name}] role={spec['role']!r} is not one of "
+                              f"{sorted(ROLES)}")
         if "unit" not in spec:
             raise ConfigError(f"{path}: [channels.{name}] is missing required key 'unit'")
         if spec.get("quantity", "other") not in QUANTITIES:
@@ -186,11 +195,11 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
     rate = rate_hz or mapping.rate_hz or file_rate or _infer_rate(path, time_name, t_ns, row_of)
     values = _narrowest_exact(values)
     group = group or mapping.group or file_group or "data"
-    out_reg = ChannelRegistry(ChannelSpec(s.name, s.unit, s.quantity, rate, s.description)
-                              for s in specs)
+    out_reg = ChannelRegistry(ChannelSpec(s.name, s.unit, s.quantity, rate, s.description,
+                                          s.role) for s in specs)
     per_block = int(block_samples or max(1, round(rate)))
-    blocks, err = _segment(path, time_name, t_ns, values, rate, group, tuple(chan_names),
-                           per_block, row_of)
+    blocks, err = _segment(path, time_name, t_ns, values, rate, group,
+                           tuple(s.name for s in specs), per_block, row_of)
     return TableImport(tuple(blocks), out_reg, group, float(rate), len(t_ns), err)
 
 
@@ -478,9 +487,17 @@ def _channel_specs(path: Path, names, file_units, mapping: UnitMapping,
         quantity = m.get("quantity") or (known.quantity if known else "other")
         desc = m.get("description") or (known.description if known else "")
         try:
-            specs.append(ChannelSpec(c, unit, quantity, 0.0, desc))
+            specs.append(ChannelSpec(m.get("name", c), unit, quantity, 0.0, desc,
+                                     m.get("role", "")))
         except ValidationError as exc:
             raise TableFormatError(str(path), str(exc), column=c) from None
+    seen = {}
+    for c, s in zip(names, specs):
+        if s.name in seen:
+            raise TableFormatError(str(path), f"columns {seen[s.name]!r} and {c!r} would both "
+                                   f"be channel {s.name!r}: rename one in the mapping file",
+                                   column=c)
+        seen[s.name] = c
     return specs
 
 
