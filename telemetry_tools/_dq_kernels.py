@@ -13,6 +13,11 @@ from numba import njit
 RANGE_N = 64
 #: A flat top is saturation only on a signal that has spanned this many quanta.
 RAIL_SPAN = 64.0
+#: Longest hold (samples per update) recognised in a sample-and-hold (upsampled) channel.
+HOLD_MAX = 64
+#: Completed runs of identical values before a hold is recognised, and the share of them
+#: that must be within one sample of the most common length.
+HOLD_RUNS, HOLD_SHARE = 16, 0.9
 
 
 def new_state(n_channels: int) -> dict:
@@ -31,6 +36,11 @@ def new_state(n_channels: int) -> dict:
         "last": np.full(c, np.nan),
         "rail_run": np.zeros(c, np.int64),
         "quantum": np.full(c, np.inf),          # smallest non-zero step seen (the LSB)
+        "hist": np.zeros((c, HOLD_MAX + 2), np.int64),  # lengths of the runs of one value
+        "n_runs": np.zeros(c, np.int64),
+        "mode": np.ones(c, np.int64),           # the most common run length
+        "hold": np.ones(c, np.int64),           # samples per update (1: not held)
+        "upd_spike": np.zeros(c, np.bool_),     # the current update was a spike
     }
 
 
@@ -48,18 +58,28 @@ def _ring_extrema(ring, j):
 
 
 @njit(cache=True)
-def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
+def dq_block(x, checked, zero_ok, full_scale, n_stuck, spike_factor, rail_k,
              ring, head, finite_run, cur_max, cur_min, run_value, run_len,
-             vmax, vmin, last, rail_run, quantum):
-    """Masks (invalid, spike, stuck, saturated), each samples x channels.
+             vmax, vmin, last, rail_run, quantum, hist, n_runs, mode, hold, upd_spike):
+    """Masks (invalid, spike, stuck, saturated), each samples x channels, and per channel
+    the sample of this block at which it was first recognised as held (-1: not here).
 
-    ``checked[j]`` False: NaN check only. ``full_scale[j]`` NaN: saturation is a flat top at
+    Held (sample-and-hold) data: a parameter updated every H samples (50 Hz in a 1 kHz
+    table) repeats each value H times. When at least ``HOLD_SHARE`` of the last runs of
+    identical values are H +- 1 samples long (H >= 2), the channel is checked per update:
+    the spike ring holds updates (the median of the 4 updates before, the range of the 64
+    before), a repeated sample inherits its update's spike flag, and saturation needs the
+    same run of updates (``rail_k + 1`` of them) at the extreme, not of samples.
+
+    ``checked[j]`` False: NaN check only. ``zero_ok[j]``: a run at exactly 0 is not stuck
+    (air data clamped at zero on the ground). ``full_scale[j]`` NaN: saturation is a flat top at
     the extremes seen so far (of a signal that has spanned at least ``RAIL_SPAN`` quanta: a
     quantised sensor at rest toggling between two codes is not clipped), else
     ``|x| >= full_scale``. Causal: a sample is judged on the
     samples before it (and the run it ends).
     """
     n, c = x.shape
+    held_at = np.full(c, -1, np.int64)
     m_nan = np.zeros((n, c), np.bool_)
     m_spike = np.zeros((n, c), np.bool_)
     m_stuck = np.zeros((n, c), np.bool_)
@@ -71,6 +91,7 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
         for i in range(n):
             v = x[i, j]
             finite = np.isfinite(v)
+            new_update = True
             if not finite:
                 m_nan[i, j] = True
             if chk:
@@ -79,12 +100,34 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                 if v == run_value[j]:
                     run_len[j] += 1
                 else:
+                    if run_len[j] > 0 and finite:
+                        # a run of one value ended: how long runs are says whether the
+                        # channel is held (the most common length kept exactly, O(1))
+                        L = min(run_len[j], HOLD_MAX + 1)
+                        hist[j, L] += 1
+                        n_runs[j] += 1
+                        if hist[j, L] > hist[j, mode[j]]:
+                            mode[j] = L
+                        m = mode[j]
+                        near = hist[j, m] + hist[j, m - 1] + (hist[j, m + 1] if m <= HOLD_MAX else 0)
+                        h_new = m if (2 <= m <= HOLD_MAX and n_runs[j] >= HOLD_RUNS
+                                      and near >= HOLD_SHARE * n_runs[j]) else 1
+                        if h_new > 1 and hold[j] == 1 and held_at[j] < 0:
+                            held_at[j] = i
+                        hold[j] = h_new
                     run_value[j] = v
                     run_len[j] = 1
-                stuck = run_len[j] >= n_stuck
+                stuck = run_len[j] >= n_stuck and not (zero_ok[j] and v == 0.0)
                 m_stuck[i, j] = stuck
+                # a held channel is judged once per update (a new value)
+                new_update = hold[j] == 1 or not (v == last[j])
+                if not new_update:
+                    m_spike[i, j] = upd_spike[j]
+                # a channel is judged once it is known whether it is held: until then (its
+                # first HOLD_RUNS changes of value) no spike and no flat top is called
+                known = n_runs[j] >= HOLD_RUNS
                 # spike: against the median of the last 4 and the range of the last N
-                if finite and finite_run[j] >= N:
+                if known and new_update and finite and finite_run[j] >= N:
                     h = head[j] + N
                     a0 = ring[j, (h - 1) % N]
                     a1 = ring[j, (h - 2) % N]
@@ -109,10 +152,13 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                         rail_run[j] += 1
                     else:
                         rail_run[j] = 0
-                    sat = rail_run[j] >= rail_k
+                    # held: rail_k + 1 updates at the extreme, not rail_k + 1 samples
+                    sat = known and rail_run[j] >= (rail_k + 1) * hold[j] - 1
                 else:
                     sat = finite and abs(v) >= fs * (1 - 1e-6)
                 m_sat[i, j] = sat and not stuck
+                if new_update:
+                    upd_spike[j] = m_spike[i, j]
                 if finite and not m_spike[i, j]:  # a spike says nothing of the range
                     step = abs(v - last[j])
                     if 0.0 < step < quantum[j]:
@@ -122,7 +168,10 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                     if v < vmin[j]:
                         vmin[j] = v
                 last[j] = v
-            # push the sample into the ring (spikes too: they are what was measured)
+            # push the sample into the ring (spikes too: they are what was measured); a held
+            # channel's ring holds its updates, not the repeats
+            if chk and hold[j] > 1 and not new_update:
+                continue
             h = head[j]
             old = ring[j, h]
             ring[j, h] = v
@@ -142,4 +191,4 @@ def dq_block(x, checked, full_scale, n_stuck, spike_factor, rail_k,
                         _, cur_min[j] = _ring_extrema(ring, j)
             else:
                 finite_run[j] = 0
-    return m_nan, m_spike, m_stuck, m_sat
+    return m_nan, m_spike, m_stuck, m_sat, held_at

@@ -87,10 +87,12 @@ _KINDS = (EventKind.DATA_GAP, EventKind.SPIKE, EventKind.STUCK_SENSOR, EventKind
 class _GroupState:
     """Per-channel state of one channel group (arrays for the compiled checks)."""
 
-    def __init__(self, channels: tuple[str, ...], config: DataQualityConfig):
+    def __init__(self, channels: tuple[str, ...], config: DataQualityConfig,
+                 nan_only: tuple[str, ...], zero_ok: tuple[str, ...]):
         self.channels = channels
         self.arrays = new_state(len(channels))
-        self.checked = np.array([ch not in config.nan_only for ch in channels])
+        self.checked = np.array([ch not in nan_only for ch in channels])
+        self.zero_ok = np.array([ch in zero_ok for ch in channels])
         self.full_scale = np.array([float(config.full_scale.get(ch, np.nan)) for ch in channels])
         self.open: list[dict[EventKind, _Interval]] = [{} for _ in channels]
 
@@ -107,12 +109,28 @@ class DataQuality:
 
     name = "data_quality"
 
-    def __init__(self, config: DataQualityConfig | None = None):
+    def __init__(self, config: DataQualityConfig | None = None, commands: tuple[str, ...] = (),
+                 air_data: tuple[str, ...] = ("dynamic_pressure_pa", "mach", "cas_kt")):
+        """
+        Parameters
+        ----------
+        config : DataQualityConfig, optional
+        commands : tuple of str
+            Command channels found by role (the excitation command), checked like
+            ``config.nan_only``: a command that rests at zero is not a stuck sensor.
+        air_data : tuple of str
+            Dynamic pressure, Mach and CAS (by role): read exactly 0 on the ground (clamped
+            below the air-data computer's range), which is not a stuck sensor.
+        """
         self.config = config or DataQualityConfig()
+        self._nan_only = tuple(self.config.nan_only) + tuple(c for c in commands if c)
+        self._zero_ok = tuple(air_data)
         self._groups: dict[tuple[str, tuple[str, ...]], _GroupState] = {}
         self._last_end: dict[str, tuple[int, float]] = {}
         self.counts: dict[str, int] = {k.value: 0 for k in (
             EventKind.DATA_GAP, EventKind.SATURATION, EventKind.STUCK_SENSOR, EventKind.SPIKE)}
+        #: Channels recognised as held (sample-and-hold): name -> samples per update.
+        self.held: dict[str, int] = {}
         self._mask = np.zeros((0, 0), bool)
         self._invalid = self._unmeasured = self._mask
 
@@ -140,15 +158,27 @@ class DataQuality:
         key = (block.group, tuple(block.channels))
         st = self._groups.get(key)
         if st is None:
-            st = self._groups[key] = _GroupState(key[1], self.config)
+            st = self._groups[key] = _GroupState(key[1], self.config, self._nan_only,
+                                                          self._zero_ok)
         x = np.ascontiguousarray(block.data, dtype=float)
         n_stuck = max(2, int(round(self.config.stuck_s * block.rate_hz)))
         a = st.arrays
-        m_nan, m_spike, m_stuck, m_sat = dq_block(
-            x, st.checked, st.full_scale, n_stuck, float(self.config.spike_factor),
+        m_nan, m_spike, m_stuck, m_sat, held_at = dq_block(
+            x, st.checked, st.zero_ok, st.full_scale, n_stuck, float(self.config.spike_factor),
             int(self.config.saturation_run - 1), a["ring"], a["head"], a["finite_run"],
             a["cur_max"], a["cur_min"], a["run_value"], a["run_len"], a["vmax"], a["vmin"],
-            a["last"], a["rail_run"], a["quantum"])
+            a["last"], a["rail_run"], a["quantum"], a["hist"], a["n_runs"], a["mode"],
+            a["hold"], a["upd_spike"])
+        for j in np.flatnonzero(held_at >= 0):
+            ch, h = st.channels[j], int(a["hold"][j])
+            self.held[ch] = h
+            events.append(Event(
+                EventKind.NOTE, int(block.t0_ns + round(int(held_at[j]) * 1e9 / block.rate_hz)),
+                self.name, Severity.ADVISORY, (ch,),
+                f"{ch} is held: a new value every {h} samples ({block.rate_hz / h:.4g} Hz in a "
+                f"{block.rate_hz:.4g} Hz table); checked per update, not per sample",
+                values=(Quantity("samples_per_update", h, "1"),
+                        Quantity("update_rate", block.rate_hz / h, "Hz"))))
         unmeasured = m_nan | m_spike
         if mask is not None:
             unmeasured |= mask

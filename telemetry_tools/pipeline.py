@@ -129,7 +129,9 @@ class Pipeline:
             if name is not None and name not in registry:
                 raise ConfigError(f"{what} excitation_channel {name!r} is not in the stream; "
                                   f"its channels: {[s.name for s in registry]}")
-        self.data_quality = DataQuality(cfg.data_quality)
+        air = tuple(self.roles.get(r) for r in ("q", "mach", "cas") if self.roles.get(r))
+        self.data_quality = DataQuality(cfg.data_quality, commands=(exc,) if exc else (),
+                                        air_data=air)
         accel = tuple(s.name for s in registry.by_quantity("acceleration"))
         # onsets say whether the first (primary) hinge-moment gauge was in its band
         hinge = self.zero_crossing[0].published_keys if self.zero_crossing else None

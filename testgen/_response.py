@@ -90,8 +90,10 @@ def _smooth_ramp(u: np.ndarray) -> np.ndarray:
     """Linear in the middle, eased over the first and last 10 %: the rate is constant where
     the crossings are placed, and a pilot does not start a turn with a step in rate."""
     e = 0.1
-    out = np.where(u < e, u * u / (2 * e), np.where(u > 1 - e, 1 - (1 - u) ** 2 / (2 * e), u - e / 2))
-    return out / (1 - e)
+    v = u - (1 - e)  # into the last 10 %
+    out = np.where(u < e, u * u / (2 * e),
+                   np.where(u > 1 - e, (1 - 1.5 * e) + v - v * v / (2 * e), u - e / 2))
+    return out / (1 - e)  # rises from 0 to exactly 1, slope 1 / (1 - e) in the middle
 
 
 def lco_wave(rng: np.random.Generator, t_s: np.ndarray, t0_s: float, t1_s: float,

@@ -187,8 +187,10 @@ def generate(spec: RecordingSpec) -> Recording:
     n = int(round(spec.duration_s * fs))
     t = np.arange(n) / fs
     air = t >= spec.ground_s
+    # take-off: dynamic pressure, the trim moment and the turbulence build up over 5 s
+    lift = np.clip((t - spec.ground_s) / 5.0, 0, 1) if spec.ground_s > 0 else np.ones(n)
     turb = spec.turbulence
-    inten = R.intensity(rng, n, fs, turb.sigma_log, turb.patch_time_s) * air
+    inten = R.intensity(rng, n, fs, turb.sigma_log, turb.patch_time_s) * lift
     cmd = np.zeros(n)
     for s in spec.sweeps:
         cmd += R.log_sweep(t, s.t_start_s, s.duration_s, s.f0_hz, s.f1_hz, s.amplitude_deg)
@@ -218,7 +220,7 @@ def generate(spec: RecordingSpec) -> Recording:
     g = signal.lfilter([1 - a1], [1, -a1], rng.standard_normal(n) * inten)
     g *= turb.nz_rms_g / max(float(np.std(g[air])) if air.any() else 1.0, 1e-12)
     nz = nz_trend + g
-    static = np.where(air, spec.hinge_nm_per_g * (nz_trend - spec.nz_zero_g), 0.0)
+    static = lift * spec.hinge_nm_per_g * (nz_trend - spec.nz_zero_g)
     lco_sig = {k: np.zeros(n) for k in rand}
     intervals = []
     for li in spec.lcos:
@@ -239,11 +241,11 @@ def generate(spec: RecordingSpec) -> Recording:
     tf = np.arange(nf) / spec.flight_rate_hz
     idx = np.minimum((tf * fs).astype(int), n - 1)
     drift = 1 + 0.01 * np.sin(2 * math.pi * tf / 97.0)
-    air_f = tf >= spec.ground_s
+    lf = lift[idx]
     slow = {"nz": nz[idx] + 0.002 * rng.standard_normal(nf),
-            "q": np.where(air_f, spec.q_pa * drift, 0.0),
-            "mach": np.where(air_f, spec.mach * np.sqrt(drift), 0.0),
-            "cas": np.where(air_f, spec.cas_kt * np.sqrt(drift), 0.0),
+            "q": spec.q_pa * drift * lf,
+            "mach": spec.mach * np.sqrt(drift * lf),
+            "cas": spec.cas_kt * np.sqrt(drift * lf),
             "altitude": np.full(nf, spec.altitude_ft) + 30 * np.sin(2 * math.pi * tf / 61.0)}
     names = spec.names
     reg = ChannelRegistry()
@@ -267,7 +269,7 @@ def generate(spec: RecordingSpec) -> Recording:
         blocks += _cut("flight", spec.flight_rate_hz, tuple(names[k][0] for k in _SLOW),
                        np.column_stack([slow[k] for k in _SLOW]), sstep)
         blocks.sort(key=lambda b: (b.end_ns, b.group))
-    truth = _truth(spec, t, air, rand, intervals, nz_trend, static, cmd)
+    truth = _truth(spec, t, lift >= 1, rand, intervals, nz_trend, static, cmd)
     return Recording(reg, blocks, truth, spec)
 
 

@@ -115,8 +115,13 @@ def test_scenario_b_shows_charts_updating_zero_load_then_the_alarm():
             return any(a[2] > 0 and b[1] == a[1] and b[0] > a[0] and b[3] > a[3]
                        for a, b in zip(p[:-1], p[1:]))
 
+        def distinct():  # the hinge-moment chart's last x seen at 4 values at least
+            p = np.array(points, dtype=float).reshape(-1, 5)
+            return len(np.unique(p[p[:, 2] > 0, 3])) >= 4
+
         while time.monotonic() - t0 < 240 and not (
-                "alarm" in seen and len(updates - {"", "0"}) >= 4 and streamed()):
+                "alarm" in seen and len(updates - {"", "0"}) >= 4 and streamed()
+                and distinct()):
             u = _text(drv, "updates")
             updates.add(u)
             g, a = _text(drv, "guidance"), _text(drv, "alarm")

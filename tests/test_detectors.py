@@ -449,8 +449,8 @@ def test_stream_filter_equals_scipy_sosfilt_across_blocks():
 
 
 def test_zero_from_a_long_taxi_with_q_clamped_at_zero_in_any_blocking(flight_a):
-    """Air-data computers clamp a low dynamic pressure to 0 Pa: on a 165 s taxi data quality
-    calls it a stuck sensor, but it is still a reading of 'on the ground'. The zero is the
+    """Air-data computers clamp a low dynamic pressure to 0 Pa: on a 165 s taxi that is a
+    reading of 'on the ground', not a stuck sensor (issue 11 row 4). The zero is the
     ground reading (35 N·m) and the crossings are the same in 50 ms blocks and in one
     block per group (replay never gives up waiting for the dynamic pressure)."""
     sim, blocks = flight_a
@@ -475,8 +475,8 @@ def test_zero_from_a_long_taxi_with_q_clamped_at_zero_in_any_blocking(flight_a):
                 [e.t_ns for e in kinds(ev, "zero_crossing")], ev)
 
     zo, zc, ev = zero_and_crossings(taxi)
-    assert any(e.kind.value == "stuck_sensor" and e.channels == ("dynamic_pressure_pa",)
-               for e in ev)
+    assert not any(e.kind.value == "stuck_sensor" and e.channels == ("dynamic_pressure_pa",)
+                   for e in ev)
     assert len(zo) == 1 and zo[0][0] == "INFO" and zo[0][1] == pytest.approx(35.0, abs=1.0)
     ref = [e.t_ns for e in kinds(Pipeline(sim.registry).run(blocks), "zero_crossing")]
     assert np.allclose(np.array(zc) - extra, ref, atol=2e6)

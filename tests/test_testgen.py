@@ -71,3 +71,11 @@ def test_held_flight_parameters_repeat_between_updates_and_draws_are_seeded():
     nz = np.concatenate([blk.column("NZ_CG") for blk in a.blocks])
     runs = np.diff(np.flatnonzero(np.r_[True, np.diff(nz) != 0, True]))
     assert np.median(runs) == 20  # 1000 Hz / 50 Hz
+
+
+def test_windup_ramp_is_continuous_and_reaches_its_end_value():
+    t = np.linspace(0, 30, 300001)
+    nz = 1.0 + R.windup_nz(t, 5.0, 10.0, 1.0, 4.0, hold_s=2.0)
+    assert np.max(np.abs(np.diff(nz))) < 1e-3       # no step anywhere
+    assert nz[np.searchsorted(t, 16.0)] == pytest.approx(4.0, abs=1e-9)   # the hold
+    assert nz[-1] == pytest.approx(1.0, abs=1e-9) and nz[0] == 1.0
