@@ -20,7 +20,8 @@ estimate of the mode at this test point (a change while the condition is held), 
 flight baseline, the most certain estimate of the first test point where the mode was
 found (a trend from point to point in an envelope expansion, which a per-point baseline
 would hide). Events: ``modal_estimate`` (each estimate), ``frequency_shift`` and
-``damping_drop`` (beyond the limits, and beyond twice the combined uncertainty; once per
+``damping_drop`` (the frequency beyond its limit and twice the combined uncertainty; the
+damping when its confidence bound, not just the estimate, is past the limit; once per
 test point, baseline and mode), and, for a configured
 ``flutter_pair``, ``flutter_margin`` at the end of each test point: the Zimmerman-Weissenburger
 margin, and the dynamic pressure at which its quadratic trend over the test points reaches
@@ -88,7 +89,12 @@ class ModalTrackerConfig:
     frequency_shift_limit, damping_drop_limit : float
         Relative change from the baseline that raises an event.
     min_damping : float
-        Damping ratio below which a ``damping_drop`` warning is raised whatever the baseline.
+        Damping ratio below which a ``damping_drop`` warning is raised whatever the baseline,
+        when the estimate's upper confidence bound (``confidence_z`` sigma) is below it.
+    confidence_z : float
+        One-sided bound used by the damping alarms (1.645: 95 %): the minimum-damping
+        WARNING needs damping + z sigma below ``min_damping``, a ``damping_drop`` CAUTION
+        below (1 - ``damping_drop_limit``) times the baseline.
     flutter_pair : tuple of two mode names, optional
         The coupled modes whose Zimmerman-Weissenburger margin is trended.
     decay_noise_s : float
@@ -117,6 +123,7 @@ class ModalTrackerConfig:
     frequency_shift_limit: float = 0.05
     damping_drop_limit: float = 0.4
     min_damping: float = 0.01
+    confidence_z: float = 1.645
     flutter_pair: tuple[str, str] | None = None
 
     def __post_init__(self) -> None:
@@ -571,15 +578,18 @@ class ModalTracker:
                                 (e.channel,), f"{e.mode}: frequency {e.frequency_hz:.2f} Hz, "
                                 f"{100 * df / base_f:+.1f} % from {what} {base_f:.2f} Hz",
                                 values=vals))
+        # alarms on evidence: the estimate's confidence bound, not its value, past the limit
         dz = base_z - e.damping_ratio
-        low = e.damping_ratio < c.min_damping
-        drop = (math.isfinite(dz) and dz > c.damping_drop_limit * base_z
-                and dz > 2 * math.hypot(e.sigma_damping_ratio, s_bz))
+        sig = e.sigma_damping_ratio if math.isfinite(e.sigma_damping_ratio) else math.inf
+        upper = e.damping_ratio + c.confidence_z * sig
+        low = upper < c.min_damping
+        drop = math.isfinite(dz) and upper < (1 - c.damping_drop_limit) * base_z
         if low and ("minimum", e.mode) not in tp.latched:
             tp.latched.add(("minimum", e.mode))
             events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.WARNING,
                                 (e.channel,), f"{e.mode}: damping {100 * e.damping_ratio:.1f} % "
-                                f"below the minimum {100 * c.min_damping:.1f} %", values=vals))
+                                f"(upper bound {100 * upper:.1f} %) below the minimum "
+                                f"{100 * c.min_damping:.1f} %", values=vals))
         elif drop and not low and ("damping", key, e.mode) not in tp.latched:
             tp.latched.add(("damping", key, e.mode))
             events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.CAUTION,

@@ -248,3 +248,30 @@ def test_decay_after_a_sweep_longer_than_the_window_in_any_blocking():
     got = decays(blocks)
     assert len(got) == 1 and abs(got[0][1] - 0.03) < 3 * got[0][2]
     assert decays(rechunk(blocks, None)) == got
+
+
+def test_damping_alarms_need_the_confidence_bound_past_the_limit():
+    """Issue 11 row 2: decay fits gave 0.2-1.3 % damping with large sigmas where the truth
+    was 2.8-3.9 %, and every one below 1 % raised the minimum-damping WARNING. The WARNING
+    (and a damping_drop) now needs the estimate's upper 95 % bound past the limit."""
+    from telemetry_tools.modal_tracker import ModalEstimate, ModalTracker, ModalTrackerConfig, \
+        _TestPoint
+
+    cfg = ModalTrackerConfig.from_dict({"modes": [{"name": "bending", "f_lo_hz": 5.0,
+                                                   "f_hi_hz": 15.0,
+                                                   "baseline_damping": 0.03}]})
+
+    def alarms(z, sz):
+        e = ModalEstimate("bending", 0, "decay", 10.0, z, 0.05, sz, "a_g", 3.0)
+        return [ev.message for ev in ModalTracker(cfg)._check(_TestPoint(1, 1e4, 0), e)]
+
+    # 0.6 +- 0.9 %: the bound (2.1 %) is above both limits (1 % and 60 % of 3 % = 1.8 %)
+    assert alarms(0.006, 0.009) == []
+    # 0.6 +- 0.2 %: bound 0.93 %, below both: the WARNING (the drop is said by it)
+    msg = alarms(0.006, 0.002)
+    assert len(msg) == 1 and "upper bound 0.9 %" in msg[0] and "below the minimum 1.0 %" in msg[0]
+    # 1.2 +- 0.3 %: bound 1.7 % < 1.8 %: a drop from the baseline, no WARNING
+    msg = alarms(0.012, 0.003)
+    assert len(msg) == 1 and "below the configured baseline 3.0 %" in msg[0]
+    # 1.2 +- 0.5 %: bound 2.0 %: neither
+    assert alarms(0.012, 0.005) == []
