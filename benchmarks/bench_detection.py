@@ -1,6 +1,7 @@
 """Detection benchmark: labelled synthetic flights through the detector pipeline.
 
-    python benchmarks/bench_detection.py [--hours 10] [--quick]
+    python benchmarks/bench_detection.py [--hours 10] [--quick] [--family both]
+        [--evidence] [--ind-seed-base N]
 
 1. **LCO-free set** (false alarms): scenario (a) - wind-up turns through zero hinge moment
    with log sweeps and raps, mass-balanced surface - flown again and again with new seeds
@@ -19,8 +20,13 @@
    covariance-driven SSI of the ``strid`` package (Frøseth) as the peer, for accuracy and
    speed. ``strid`` is optional (``pip install strid``); the peer is skipped without it.
 
+4. **Independent family** (``testgen/``, no simulator code): LCO-free recordings (one to
+   three modes of 1-5 % damping, one of at most 2.5 % in 6-14 Hz, patchy Dryden turbulence,
+   every other one at 0.3 g band rms) for ``--hours``, and inserted LCOs at amplitude ratios
+   1-6 to the band rms of the random response around them: PoD and delay against the ratio.
+
 Targets (issue 4): zero false alarms over >= 10 h; every LCO >= 0.05 g detected; median
-delay <= 1.5 s at 5-15 Hz.
+delay <= 1.5 s at 5-15 Hz. Issue 11: the same on the independent family.
 """
 
 from __future__ import annotations
@@ -197,6 +203,85 @@ def score_lco(quick: bool, lco: LcoConfig) -> list[dict]:
     return rows
 
 
+# -- 4. The independent family (testgen/, no simulator code) -------------------------------
+
+def independent_free(hours: float, lco: LcoConfig, seed_base: int) -> dict:
+    """LCO-free recordings of the independent generator until ``hours``: every other one with
+    its random response at 0.3 g band rms (a mode of at most 2.5 % damping in 6-14 Hz is in
+    every draw), the rest at 0.05-0.3 g; patches reach about 3x that."""
+    from testgen import draw_spec, generate
+
+    flown, alarms, n, t_run, warnings = 0.0, [], 0, 0.0, []
+    while flown < hours * 3600:
+        rec = generate(draw_spec(seed_base + n, band_rms_g=0.3 if n % 2 else None))
+        t0 = time.perf_counter()
+        ev = Pipeline(rec.registry, PipelineConfig(lco=lco)).run(rec.blocks)
+        t_run += time.perf_counter() - t0
+        flown += rec.spec.duration_s
+        alarms += [(seed_base + n, e) for e in ev if e.kind.value == "lco_onset"]
+        warnings += [(seed_base + n, e) for e in ev if e.kind.value == "damping_drop"]
+        n += 1
+    return {"recordings": n, "hours": flown / 3600, "alarms": alarms, "warnings": warnings,
+            "detector_s": t_run}
+
+
+def independent_lco(ratios, per_ratio: int, lco: LcoConfig, seed_base: int) -> list[dict]:
+    """One inserted LCO (5-15 Hz) per recording at each amplitude ratio (amplitude / band rms
+    of the random response around it, as the generator's truth measures it)."""
+    from testgen import draw_spec, generate
+
+    rows = []
+    for i, ratio in enumerate(ratios):
+        for k in range(per_ratio):
+            seed = seed_base + 1000 * i + k
+            rec = generate(draw_spec(seed, lco=True, lco_ratio=ratio))
+            ev = Pipeline(rec.registry, PipelineConfig(lco=lco)).run(rec.blocks)
+            iv = rec.truth.lco_intervals[0]
+            on = [e for e in ev if e.kind.value == "lco_onset"]
+            hit = [e for e in on if iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]]
+            amp = max(iv["amplitude_g"].values())
+            near = min(abs(f / iv["frequency_hz"] - 1) / z for f, z in rec.truth.modes)
+            row = {"seed": seed, "ratio_asked": ratio, "ratio": iv["ratio"], "amplitude_g": amp,
+                   "frequency_hz": iv["frequency_hz"], "detected": bool(hit),
+                   "false": len(on) - len(hit), "mode_distance": near}
+            if hit:
+                e = min(hit, key=lambda e: e.t_ns)
+                row["delay_s"] = (e.t_ns + e.value("declared_after").value * 1e9
+                                  - iv["t_ref_ns"]) / 1e9
+            rows.append(row)
+    return rows
+
+
+def print_independent(args, lco: LcoConfig) -> None:
+    fa = independent_free(args.hours, lco, args.ind_seed_base)
+    print(f"4. Independent family (testgen/, seeds from {args.ind_seed_base}; "
+          f"{'the family the LCO thresholds were tuned on: seeds 0-29 and 500-519' if args.ind_seed_base < 100 else 'held out: the thresholds were tuned on seeds 0-29 and 500-519'}):")
+    print(f"   LCO-free: {fa['recordings']} recordings, {fa['hours']:.2f} h: "
+          f"{len(fa['alarms'])} false LCO alarms = {len(fa['alarms']) / fa['hours']:.3f} per hour "
+          f"(target 0); detectors at {fa['hours'] * 3600 / fa['detector_s']:.0f}x real time")
+    for seed, e in fa["alarms"][:6]:
+        print(f"     seed {seed} at {e.t_ns / 1e9:.1f} s: {e.message}")
+    ratios = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+    rows = independent_lco(ratios, 8 if args.quick else 25, lco, args.ind_seed_base + 50_000)
+    print("   inserted LCOs, probability of detection against the amplitude ratio (amplitude / "
+          "band rms of the random response around it, 4-40 Hz):")
+    print("     ratio   n   PoD   delay median (s)  [5-15 Hz]   false onsets")
+    for r in ratios:
+        sub = [x for x in rows if x["ratio_asked"] == r and x["amplitude_g"] >= 0.05]
+        d = [x["delay_s"] for x in sub if x["detected"]]
+        print(f"     {r:4.1f}  {len(sub):3d}  {np.mean([x['detected'] for x in sub]):.2f}   "
+              f"{np.median(d) if d else float('nan'):6.2f}                    "
+              f"{sum(x['false'] for x in sub)}")
+    big = [x for x in rows if x["ratio"] >= 2 and x["amplitude_g"] >= 0.05]
+    miss = [x for x in big if not x["detected"]]
+    d = [x["delay_s"] for x in big if x["detected"]]
+    print(f"   measured ratio >= 2 (and >= 0.05 g): detected {len(big) - len(miss)}/{len(big)}, "
+          f"median delay {np.median(d):.2f} s (target <= 1.5 s)")
+    for x in miss[:8]:
+        print(f"     missed: seed {x['seed']}: ratio {x['ratio']:.2f}, {x['amplitude_g']:.3f} g at "
+              f"{x['frequency_hz']:.1f} Hz, {x['mode_distance']:.1f} half-bandwidths from a mode")
+
+
 # -- 3. Modal set ---------------------------------------------------------------------------
 
 MODAL = {"modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 13.5},
@@ -296,9 +381,22 @@ def main(argv=None) -> None:
     ap.add_argument("--only-free", action="store_true", help="part 1 only")
     ap.add_argument("--seed-base", type=int, default=1000,
                     help="first seed of the LCO-free flights (another value: a fresh set)")
+    ap.add_argument("--family", choices=("simulator", "independent", "both"), default="both",
+                    help="simulator/ flights (parts 1-3), the independent generator (part 4)")
+    ap.add_argument("--ind-seed-base", type=int, default=100_000,
+                    help="first seed of the independent family (< 100: the tuning seeds)")
+    ap.add_argument("--evidence", action="store_true",
+                    help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
+                         "bands and 6 coherence times of steadiness")
     args = ap.parse_args(argv)
-    lco = LcoConfig(relaxed_cycles=args.relaxed_cycles)
+    lco = LcoConfig(relaxed_cycles=args.relaxed_cycles,
+                    **(dict(bank_per_octave=3, coherence_times=6.0) if args.evidence else {}))
     t_all = time.perf_counter()
+    if args.family in ("independent", "both"):
+        print_independent(args, lco)
+        if args.family == "independent":
+            print(f"total {time.perf_counter() - t_all:.0f} s")
+            return
 
     fa = lco_free(args.hours, lco, args.seed_base)
     print(f"1. LCO-free: {fa['flights']} flights, {fa['hours']:.2f} h (scenario (a), turbulence "

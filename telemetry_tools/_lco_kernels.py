@@ -18,8 +18,10 @@ ONSET, GROWTH, END = 1, 2, 3
 STOPPED, GAP, INVALID, END_OF_DATA = 0, 1, 2, 3
 
 
-def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int) -> dict:
+def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
+              lag_max: int = 1, lag_delay: int = 0) -> dict:
     T, K = n_tracks, n_cycles
+    Z = lag_max + lag_delay + 1
     return {
         "zi": np.zeros((T, n_sections, 2)),
         "seg_sum": np.zeros(T),                  # sum of squares of the current 1 s segment
@@ -54,6 +56,27 @@ def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int) 
         "settle": np.zeros(T, np.int64),        # cycles starting before this: filter settling
         "restart": np.ones(T, np.bool_),        # start the filter at the next good sample
         "lco_gain": np.ones(T),                 # |H(f)| of the band-pass at the LCO frequency
+        # coherence of the band's own random response: the complex envelope once a cycle
+        # (peak x exp(-i w_c t) at each upward crossing) and its exponentially weighted
+        # lagged products, fed ``lag_delay`` cycles late (a run being judged is not yet in)
+        "z_re": np.zeros((T, Z)),
+        "z_im": np.zeros((T, Z)),
+        "z_head": np.zeros(T, np.int64),
+        "z_skip": np.zeros((T, Z), np.bool_),   # taken in an LCO or an excitation: not background
+        "z_n": np.zeros(T, np.int64),
+        "s_re": np.zeros((T, lag_max + 1)),
+        "s_im": np.zeros((T, lag_max + 1)),
+        "s_w": np.zeros(T),                     # sum of |z|^4 (the effective sample count)
+        "s_e": np.zeros((T, lag_max + 1)),      # sum of |z|^2 over the pairs at each lag
+        "s_n": np.zeros(T),                     # weight of the samples in the sums
+        # the band's output demodulated at its centre frequency fc, averaged over each
+        # 1/fc segment of absolute time (segment boundaries do not depend on the blocking)
+        "acc_re": np.zeros(T),
+        "acc_im": np.zeros(T),
+        "acc_n": np.zeros(T, np.int64),
+        "acc_seg": np.full(T, -1, np.int64),
+        "rot_re": np.ones(T),                   # exp(-i 2 pi fc t) at the current sample
+        "rot_im": np.zeros(T),
     }
 
 
@@ -78,6 +101,80 @@ def _gain(sos, tr, f, fs):
         h *= (sos[tr, s, 0] + sos[tr, s, 1] * z1 + sos[tr, s, 2] * z2) / \
             (sos[tr, s, 3] + sos[tr, s, 4] * z1 + sos[tr, s, 5] * z2)
     return abs(h)
+
+
+@njit(cache=True)
+def _push_z(tr, zr, zi, z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, lam,
+            delay, skip, frozen):
+    """One sample of the complex envelope into the ring; the one ``delay`` samples older
+    enters the lagged products, unless it was taken during an LCO or an excitation
+    (``skip``: a forced or self-sustained oscillation is not the random response) or the
+    track is in an LCO now (``frozen``)."""
+    Z = z_re.shape[1]
+    L = s_re.shape[1] - 1
+    h = z_head[tr]
+    z_re[tr, h], z_im[tr, h] = zr, zi
+    z_skip[tr, h] = skip
+    z_head[tr] = (h + 1) % Z
+    z_n[tr] += 1
+    if frozen or z_n[tr] <= delay:
+        return
+    q = (h - delay) % Z  # the sample entering the background
+    if z_skip[tr, q]:
+        return
+    ar, ai = z_re[tr, q], z_im[tr, q]
+    avail = min(L, z_n[tr] - delay - 1)
+    e2 = ar * ar + ai * ai
+    for k in range(L + 1):
+        s_re[tr, k] *= lam
+        s_im[tr, k] *= lam
+        s_e[tr, k] *= lam
+    for k in range(avail + 1):
+        b = (q - k) % Z
+        br, bi = z_re[tr, b], z_im[tr, b]
+        # a z_{n} conj(z_{n-k}); each lag normalised by the energy of its own pairs, so
+        # that a short history does not bias the long lags low
+        s_re[tr, k] += ar * br + ai * bi
+        s_im[tr, k] += ai * br - ar * bi
+        s_e[tr, k] += math.sqrt(e2 * (br * br + bi * bi))
+    s_w[tr] = lam * s_w[tr] + e2 * e2  # sum |z|^4: with sum |z|^2, the effective count
+    s_n[tr] = lam * s_n[tr] + 1.0
+
+
+@njit(cache=True)
+def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_ratio):
+    """Cycles over which the band's random response stays coherent: the longest lag at
+    which the magnitude of its complex envelope's autocorrelation is still above 1/e
+    (interpolated; the longest, not the first: two modes in a band beat, and the null must
+    be the more coherent one). ``default`` until the background holds ``ready`` effective
+    samples, and when the oscillation judged (peak ``amp``) is more than ``max_ratio``
+    times the background's level: a background of another regime (the ground run, before
+    the turbulence) says nothing of the random response now."""
+    if s_re[tr, 0] <= 0 or s_re[tr, 0] ** 2 < ready * s_w[tr] or s_n[tr] <= 0:
+        return default
+    if amp > max_ratio * 2.0 * math.sqrt(s_re[tr, 0] / s_n[tr]):
+        return default
+    L = s_re.shape[1] - 1
+    e = math.exp(-1.0)
+    last = 0.0
+    prev = 1.0
+    run = 1  # consecutive lags above 1/e (lag 0 is)
+    for k in range(1, L + 1):
+        if s_e[tr, k] <= 0:
+            break
+        r = math.sqrt(s_re[tr, k] ** 2 + s_im[tr, k] ** 2) / s_e[tr, k]
+        if r >= e:
+            run += 1
+        else:
+            # the end of a stretch above 1/e: the first one, or a revival (a beat) of at
+            # least 3 lags; one lag above the estimate's noise floor is not a revival
+            if prev >= e and (run == k or run >= 3):
+                last = (k - 1) + (prev - e) / (prev - r)
+            run = 0
+        prev = r
+    if run >= 3 or run == L + 1:
+        last = float(L)
+    return max(last, 1.0)
 
 
 @njit(cache=True)
@@ -109,7 +206,7 @@ def _reset(ri, rf, nr, cap, tr, t_ns, why, in_lco, lco_onset, lco_f, lco_peak, r
 
 @njit(cache=True)
 def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_divergent,
-             background, k_sigma, abs_limit, min_amp, env_cv, sos, tr, fs):
+             background, k_sigma, abs_limit, min_amp, env_cv, sos, tr, fs, n_coherent):
     """(ok, frequency, amplitude, background, sigma_f, sigma_a, divergent, gain) of a run of
     cycles (oldest first). Amplitudes are corrected for the band-pass gain at the
     frequency (0.7 at the band edges); the k-sigma test compares filtered with filtered."""
@@ -134,11 +231,22 @@ def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_d
             if peaks[k + 1] <= peaks[k]:
                 divergent = False
                 break
+    legacy = n_coherent <= 0  # the coherence test off: the amplitude rules of issue 4
+    if allow_divergent and not divergent and not legacy:
+        return fail
     if divergent:
         amp = peaks[n - 1]
     g = _gain(sos, tr, f, fs)
-    big = amp / g > abs_limit or (np.isfinite(background) and amp > k_sigma * background)
-    if not ((cv <= env_cv or divergent) and big and amp / g >= min_amp):
+    above = np.isfinite(background) and amp > k_sigma * background
+    # an LCO on evidence that it is self-sustained: steady for as many cycles as the band's
+    # random response stays coherent, times the configured factor (n_coherent); no
+    # amplitude alone declares one. A divergent oscillation alarms at once.
+    if divergent or legacy:
+        ok = ((cv <= env_cv or divergent) and (amp / g > abs_limit or above)
+              and amp / g >= min_amp)
+    else:
+        ok = cv <= env_cv and n >= n_coherent and above and amp / g >= min_amp
+    if not ok:
         return fail
     inv = 1.0 / periods
     return (True, f, amp / g, background, inv.std() / math.sqrt(n),
@@ -150,7 +258,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
               zi, seg_sum, seg_n, bg_ring, bg_head, bg_cur, has_prev, prev_t, prev_y, prev_bg, has_up, last_up, peak, bg_at_up,
               cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_n, cyc_head,
               in_lco, lco_onset, lco_f, lco_amp, lco_bg, lco_peak, lco_growth, lco_quiet,
-              in_bad, bad_t0, settle, restart, lco_gain):
+              in_bad, bad_t0, settle, restart, lco_gain,
+              z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, acc_re, acc_im, acc_n,
+              acc_seg,
+              rot_re, rot_im, div_track, own_coh):
     """Records (int part: kind, track, t_ns, aux; float part: 6 values) of one block.
 
     ``par``: samples per background segment, k_sigma, abs_limit_g, min_amplitude_g,
@@ -178,6 +289,9 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     M2 = int(par[12])  # relaxed_cycles (the cycle ring holds max(M, M2))
     bridge_ns = par[11]  # holes up to this long keep the run of cycles
     fs = par[13]
+    coh_times, lam, coh_delay = par[14], par[15], int(par[16])
+    coh_ready, coh_default, max_run = par[17], par[18], int(par[19])
+    coh_ratio = par[20]
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
     rf = np.zeros((cap, 6))
@@ -239,6 +353,29 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                 zi[tr, s, 1] = b2 * v - a2 * out
                 v = out
             y = v
+            # the complex envelope at the band's centre: one sample per 1/fc of time
+            if own_coh[tr]:
+                fc = math.sqrt(band_lo[tr] * band_hi[tr])
+                sg = np.int64(math.floor(fc * (ti / 1e9)))
+                if sg != acc_seg[tr]:
+                    if acc_n[tr] > 0 and sg == acc_seg[tr] + 1:
+                        _push_z(tr, acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr], z_re, z_im,
+                                z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, lam, coh_delay,
+                                in_lco[tr] or _excited(exc, ring_ns, ti, ti), in_lco[tr])
+                    acc_re[tr] = acc_im[tr] = 0.0
+                    acc_n[tr] = 0
+                    acc_seg[tr] = sg
+                    cyc = fc * (ti / 1e9)
+                    ph = 2.0 * math.pi * (cyc - math.floor(cyc))
+                    rot_re[tr], rot_im[tr] = math.cos(ph), -math.sin(ph)
+                acc_re[tr] += y * rot_re[tr]
+                acc_im[tr] += y * rot_im[tr]
+                acc_n[tr] += 1
+                # the next sample's rotator (exact again at each segment start)
+                c1, s1 = math.cos(2 * math.pi * fc / fs), -math.sin(2 * math.pi * fc / fs)
+                rr = rot_re[tr] * c1 - rot_im[tr] * s1
+                rot_im[tr] = rot_re[tr] * s1 + rot_im[tr] * c1
+                rot_re[tr] = rr
             seg_sum[tr] += y * y
             seg_n[tr] += 1
             if seg_n[tr] == seg_len and in_lco[tr]:
@@ -304,11 +441,27 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                                     rf[nr, 0], rf[nr, 1] = pkc, f
                                     nr += 1
                     elif cyc_n[tr] >= M:
-                        # strict: the last M cycles, every period within tol; relaxed: the
-                        # last M2 cycles, every period within period_tol (a freeplay LCO
-                        # jitters under turbulence; narrow-band turbulence response rarely
-                        # stays that steady for twice as long)
-                        for n_use, ptol in ((M, tol), (M2, period_tol)):
+                        # strict: the last M cycles, every period within tol (a divergent
+                        # oscillation, or an LCO where the band's random response is short-
+                        # lived); relaxed: every period within period_tol over as many
+                        # cycles as the coherence test asks (at least M2)
+                        # in a wide band several modes share the crossings: the coherence
+                        # at the oscillation's frequency is not measurable there, and the
+                        # conservative default is used
+                        a_now = 0.0
+                        for k in range(M2):
+                            a_now += cyc_peak[tr, (cyc_head[tr] - 1 - k) % K]
+                        a_now /= M2
+                        n_coh = coh_times * (coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n,
+                                                              coh_ready, coh_default, a_now,
+                                                              coh_ratio)
+                                             if own_coh[tr] else coh_default)
+                        n_req = min(max_run, max(M2, int(math.ceil(n_coh))))
+                        # divergence (growth at every cycle) is watched in the wide band
+                        # only: narrow-band random response rises steadily out of each fade
+                        n_div = M if (div_track[tr] or coh_times <= 0) else max_run + 1
+                        for n_use, ptol, div in ((n_div, tol, True),
+                                                 (n_req, period_tol, False)):
                             if cyc_n[tr] < n_use:
                                 continue
                             for k in range(n_use):
@@ -318,8 +471,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                             q0 = (cyc_head[tr] - n_use) % K  # oldest cycle used
                             res = _qualify(periods[:n_use], peaks[:n_use], ptol, tol,
                                            band_lo[tr], band_hi[tr], growth_factor,
-                                           n_use == M, cyc_bg[tr, q0], k_sigma, abs_limit,
-                                           min_amp, env_cv, sos, tr, fs)
+                                           div, cyc_bg[tr, q0], k_sigma, abs_limit,
+                                           min_amp, env_cv, sos, tr, fs, n_coh)
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
                                 _, f, amp, background, sf, sa, divergent, gn = res
                                 lco_gain[tr] = gn

@@ -49,7 +49,7 @@ from .blocks import Block
 from .detector_base import ExcitationLog, FlightContext, config_from, require
 from .events import Event, EventKind, Quantity, Severity
 
-__all__ = ["LcoConfig", "LcoDetector", "LcoState"]
+__all__ = ["LcoConfig", "LcoDetector", "LcoState", "octave_bank"]
 
 
 @dataclass(frozen=True)
@@ -61,23 +61,52 @@ class LcoConfig:
     channels : tuple of str, optional
         Accelerometers watched; None: every channel of quantity ``acceleration``.
     bands_hz : tuple of (float, float)
-        Band-pass bands (Hz), one track per channel and band.
+        Wide band-pass bands (Hz), one track per channel and band; the first also watches
+        for a divergent oscillation.
+    bank_hz, bank_per_octave : (float, float), int
+        A bank of narrow bands covering ``bank_hz``, ``bank_per_octave`` to the octave
+        (each half an octave wide, so that neighbours overlap); 0: none. A line well
+        above the random response beside it stands out in a narrow band long before it
+        does in the wide one.
     k_sigma : float
         Amplitude threshold in multiples of the background rms.
     abs_limit_g : float
-        Amplitude above which an oscillation qualifies whatever the background (g).
+        A divergent oscillation above this amplitude (g) alarms whatever the background;
+        no amplitude alone declares an LCO.
     min_amplitude_g : float
         Never declared below this amplitude (g).
     min_cycles : int
-        Cycles of the strict run (every period within ``freq_tolerance``). At 5 Hz, 8
-        cycles take 1.6 s: a detector that waits for them cannot declare sooner.
+        Cycles of a divergent run (every period within ``freq_tolerance``, the peak growing
+        at every cycle, by ``growth_factor`` in all), watched in the first wide band.
     freq_tolerance : float
-        Strict run: each period, and the first half's mean against the second's.
+        Divergent run: each period; any run: the first half's mean period against the
+        second's.
     period_tolerance, relaxed_cycles : float, int
-        Relaxed run: ``relaxed_cycles`` cycles, each period within ``period_tolerance``.
-        10 and 8 %: no false alarm over two independent 10 h LCO-free sets while every
-        LCO of the detection set is found (8 cycles at 8 %: 0.2 false alarms per hour; 12:
-        one short 10-cycle LCO missed); see ``benchmarks/bench_detection.py``.
+        An LCO run: every period within ``period_tolerance`` of the median, over at least
+        ``relaxed_cycles`` cycles and at least ``coherence_times`` coherence times.
+    coherence_times : float
+        How many coherence times of the band's own random response an LCO must stay
+        steady (frequency and envelope) for: narrow-band random response does so for
+        about one; the chance that it does for k falls off exponentially in k (docs).
+        0 (the default while issue 11 is open): off, the amplitude rules of issue 4 (an
+        oscillation above ``abs_limit_g`` qualifies whatever the background). 6 with
+        ``bank_per_octave = 3``: the evidence test under evaluation (docs/detectors.md).
+    coherence_lag_max, coherence_memory_cycles, coherence_delay_cycles : int, float, int
+        The coherence time is the lag (cycles, up to ``coherence_lag_max``) at which the
+        magnitude of the autocorrelation of the band's complex envelope (one sample a cycle)
+        falls to 1/e, exponentially weighted over ``coherence_memory_cycles``, each cycle
+        entering ``coherence_delay_cycles`` late (the run being judged is not its own
+        background) and none during an LCO.
+    coherence_ready_cycles, coherence_default_cycles : float
+        Until the background weighs this many cycles, and in wide bands (where several
+        modes share the zero crossings), the coherence time is the default (16 cycles: a
+        mode of 1 % damping).
+    max_run_cycles : int
+        Longest run examined (the cycle memory of a track).
+    coherence_max_ratio : float
+        An oscillation more than this many times the background's level is judged with
+        the default coherence time: a background of another regime (the ground run, calm
+        air before a patch) says nothing of the random response now.
     envelope_cv : float
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
@@ -100,6 +129,8 @@ class LcoConfig:
 
     channels: tuple[str, ...] | None = None
     bands_hz: tuple[tuple[float, float], ...] = ((4.0, 40.0),)
+    bank_hz: tuple[float, float] = (4.0, 40.0)
+    bank_per_octave: int = 0
     k_sigma: float = 6.0
     abs_limit_g: float = 0.5
     min_amplitude_g: float = 0.02
@@ -116,6 +147,14 @@ class LcoConfig:
     end_fraction: float = 0.5
     growth_factor: float = 1.5
     filter_order: int = 4
+    coherence_times: float = 0.0
+    coherence_lag_max: int = 60
+    coherence_memory_cycles: float = 300.0
+    coherence_delay_cycles: int = 40
+    coherence_ready_cycles: float = 60.0
+    coherence_default_cycles: float = 16.0
+    max_run_cycles: int = 240
+    coherence_max_ratio: float = 30.0
 
     def __post_init__(self) -> None:
         bands = tuple(tuple(float(x) for x in b) for b in self.bands_hz)
@@ -123,6 +162,7 @@ class LcoConfig:
             if not 0 < lo < hi:
                 raise ValueError(f"LCO band ({lo}, {hi}) Hz must have 0 < low < high")
         object.__setattr__(self, "bands_hz", bands)
+        object.__setattr__(self, "bank_hz", tuple(float(x) for x in self.bank_hz))
         if self.channels is not None:
             object.__setattr__(self, "channels", tuple(self.channels))
         require([
@@ -145,11 +185,47 @@ class LcoConfig:
             (self.growth_factor > 1, f"growth_factor={self.growth_factor} must be > 1"),
             (self.filter_order >= 2 and self.filter_order % 2 == 0,
              f"filter_order={self.filter_order} must be even and >= 2 (a band-pass)"),
+            (len(self.bands_hz) >= 1, "bands_hz must hold at least one band (the wide band "
+                                      "that also watches for divergence)"),
+            (0 < self.bank_hz[0] < self.bank_hz[1],
+             f"bank_hz={self.bank_hz} must have 0 < low < high"),
+            (self.bank_per_octave >= 0, f"bank_per_octave={self.bank_per_octave} must be >= 0"),
+            (self.coherence_times >= 0, f"coherence_times={self.coherence_times} must be >= 0"),
+            (1 <= self.coherence_lag_max <= 1000,
+             f"coherence_lag_max={self.coherence_lag_max} must be in [1, 1000] cycles"),
+            (self.coherence_memory_cycles > 1,
+             f"coherence_memory_cycles={self.coherence_memory_cycles} must be > 1"),
+            (self.coherence_delay_cycles >= 0,
+             f"coherence_delay_cycles={self.coherence_delay_cycles} must be >= 0"),
+            (self.coherence_default_cycles > 0,
+             f"coherence_default_cycles={self.coherence_default_cycles} must be > 0"),
+            (self.coherence_max_ratio > 1,
+             f"coherence_max_ratio={self.coherence_max_ratio} must be > 1"),
+            (self.max_run_cycles >= max(self.min_cycles, self.relaxed_cycles),
+             f"max_run_cycles={self.max_run_cycles} must be >= relaxed_cycles and min_cycles"),
         ])
+
+    @property
+    def track_bands(self) -> tuple[tuple[float, float], ...]:
+        """Every band watched: ``bands_hz``, then the bank."""
+        return self.bands_hz + octave_bank(*self.bank_hz, self.bank_per_octave)
 
     @classmethod
     def from_dict(cls, data) -> "LcoConfig":
         return config_from(cls, data, "[lco]")
+
+
+def octave_bank(lo_hz: float, hi_hz: float, per_octave: int) -> tuple[tuple[float, float], ...]:
+    """Bands centred ``per_octave`` to the octave from ``lo_hz`` (the first centre a half step
+    above it) up to ``hi_hz``, each from fc / 2^(1/4) to fc x 2^(1/4) (half an octave)."""
+    if per_octave <= 0:
+        return ()
+    r = 2.0 ** (1.0 / per_octave)
+    fc, out = lo_hz * math.sqrt(r), []
+    while fc < hi_hz:
+        out.append((fc / 2 ** 0.25, min(fc * 2 ** 0.25, 1.125 * hi_hz)))
+        fc *= r
+    return tuple(out)
 
 
 @dataclass(eq=False)  # by identity: several tracks share one
@@ -184,23 +260,34 @@ class _GroupTracks:
     """Compiled-kernel state of the tracks (channel x band) of one channel group."""
 
     def __init__(self, config: LcoConfig, channels: tuple[str, ...], block_channels, rate_hz):
-        self.tracks = [(ch, b) for ch in channels for b in range(len(config.bands_hz))]
+        bands = config.track_bands
+        self.tracks = [(ch, b) for ch in channels for b in range(len(bands))]
         self.col = np.array([block_channels.index(ch) for ch, _ in self.tracks], dtype=np.int64)
-        sos = [signal.butter(config.filter_order // 2, config.bands_hz[b], btype="bandpass",
+        sos = [signal.butter(config.filter_order // 2, bands[b], btype="bandpass",
                              fs=rate_hz, output="sos") for _, b in self.tracks]
         self.sos = np.ascontiguousarray(np.array(sos, dtype=float))
         self.zi0 = np.ascontiguousarray(np.array([signal.sosfilt_zi(s) for s in sos]))
-        self.band_lo = np.array([config.bands_hz[b][0] for _, b in self.tracks])
-        self.band_hi = np.array([config.bands_hz[b][1] for _, b in self.tracks])
+        self.band_lo = np.array([bands[b][0] for _, b in self.tracks])
+        self.band_hi = np.array([bands[b][1] for _, b in self.tracks])
+        # the first band (the widest) also watches for a divergent oscillation
+        self.div_track = np.array([b == 0 for _, b in self.tracks])
+        # bank bands measure the coherence of their own random response; wide ones cannot
+        self.own_coh = np.array([b >= len(config.bands_hz) for _, b in self.tracks])
         self.state = new_state(len(self.tracks), self.sos.shape[1],
-                               max(config.min_cycles, config.relaxed_cycles),
-                               max(1, int(round(config.background_s))))
+                               max(config.min_cycles, config.relaxed_cycles,
+                                   config.max_run_cycles),
+                               max(1, int(round(config.background_s))),
+                               config.coherence_lag_max, config.coherence_delay_cycles)
         self.par = np.array([max(1, int(round(rate_hz))), config.k_sigma,
                              config.abs_limit_g, config.min_amplitude_g, config.freq_tolerance,
                              config.envelope_cv, config.end_cycles, config.end_fraction,
                              config.growth_factor, config.period_tolerance,
                              config.min_cycles, config.gap_bridge_s * 1e9,
-                             config.relaxed_cycles, float(rate_hz)])
+                             config.relaxed_cycles, float(rate_hz),
+                             config.coherence_times, 1.0 - 1.0 / config.coherence_memory_cycles,
+                             config.coherence_delay_cycles, config.coherence_ready_cycles,
+                             config.coherence_default_cycles, config.max_run_cycles,
+                             config.coherence_max_ratio])
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
 
@@ -278,7 +365,7 @@ class LcoDetector:
         st = g.state
         ri, rf = lco_block(x, bad, t, gap_ns, t_gap, g.col, g.sos, g.zi0, g.band_lo,
                            g.band_hi, g.par, exc, int(c.excitation_ringdown_s * 1e9),
-                           *(st[k] for k in STATE_KEYS))
+                           *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh)
         if len(t):
             self._last_t[key] = int(t[-1])
         # the kernel reports track by track; episodes are formed in data-time order (an
@@ -301,7 +388,7 @@ class LcoDetector:
     def _record(self, g: _GroupTracks, key: tuple, ri, rf) -> Event | None:
         kind, tr, t_ns = int(ri[0]), int(ri[1]), int(ri[2])
         ch, b = g.tracks[tr]
-        band = self.config.bands_hz[b]
+        band = self.config.track_bands[b]
         if kind == ONSET:
             f, amp, bgv, f_sigma, a_sigma, divergent = (float(v) for v in rf[:6])
             state = LcoState(ch, band, t_ns, f, amp, bgv, amp, declared_ns=int(ri[3]))

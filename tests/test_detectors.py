@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -9,7 +11,9 @@ import pytest
 
 from simulator import FlightSimulator, load_scenario
 from telemetry_tools import Block, ConfigError
+from telemetry_tools.blocks import concat_blocks
 from telemetry_tools.data_quality import DataQuality, DataQualityConfig
+from telemetry_tools.lco_detector import LcoConfig, LcoDetector
 from telemetry_tools.pipeline import Pipeline, PipelineConfig
 from telemetry_tools.zero_crossing import ZeroCrossingConfig
 
@@ -524,3 +528,82 @@ def test_growth_is_reported_after_the_first_channel_of_an_oscillation_ends():
     assert growth and all(e.channels == ("acc_b_g",) for e in growth)
     ends = [e for e in ev if e.kind.value == "lco_end"]
     assert len(ends) == 1 and ends[0].channels == ("acc_b_g", "acc_a_g")
+
+
+# -- issue 11: LCO versus narrow-band random response (the evidence test, opt-in) ----------
+
+EVIDENCE = dict(bank_per_octave=3, coherence_times=6.0)
+
+
+def test_coherence_time_of_a_mode_s_random_response_is_one_over_two_pi_zeta():
+    """The kernel's coherence estimate against theory: the complex envelope of a mode's
+    random response decorrelates as exp(-zeta w t), so its autocorrelation falls to 1/e
+    after 1 / (2 pi zeta) cycles (16 at 1 %, 6.4 at 2.5 %). Measured on a band centred on
+    the mode, with the Dryden-shaped forcing of the independent generator."""
+    from telemetry_tools._lco_kernels import coherence_cycles
+    from testgen import Mode, RecordingSpec, Turbulence, generate
+
+    for zeta in (0.01, 0.025):
+        spec = RecordingSpec(seed=11, duration_s=400.0, rate_hz=1000.0,
+                             modes=(Mode(10.0, zeta, 0.3, 0.1),),
+                             turbulence=Turbulence(sigma_log=0.0), accel_noise_g=0.001)
+        rec = generate(spec)
+        cfg = LcoConfig(bank_hz=(10.0 / math.sqrt(2), 12.0), bank_per_octave=1,
+                        coherence_times=6.0,
+                        coherence_memory_cycles=3000.0, coherence_lag_max=80,
+                        channels=("AZ_ELEV_TIP",))
+        det = LcoDetector(cfg, acceleration_channels=("AZ_ELEV_TIP",))
+        for b in rec.blocks:
+            if b.group == "fast":
+                det.process(b)
+        (g,) = det._groups.values()
+        st = g.state
+        tr = next(k for k, (_, b) in enumerate(g.tracks) if b == 1)
+        fc = math.sqrt(cfg.track_bands[1][0] * cfg.track_bands[1][1])
+        tau = coherence_cycles(tr, st["s_re"], st["s_im"], st["s_w"], st["s_e"], st["s_n"],
+                               10.0, -1.0, 0.0, 1e9)
+        # in cycles of the band's centre (10 Hz); one sample a cycle, each the mean over
+        # its cycle, so neighbours share a little: the estimate is never short of the
+        # theory (which would let random response through sooner), and at most 40 % long
+        theory = fc / 10.0 / (2 * math.pi * zeta)
+        assert 0.9 * theory <= tau <= 1.4 * theory, (zeta, tau, theory)
+
+
+def test_evidence_test_is_chunk_invariant():
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(500, lco=True, lco_ratio=6.0, rate_hz=1000.0, flight_held=False))
+    fast = [b for b in rec.blocks if b.group == "fast"]
+    cfg = PipelineConfig(lco=LcoConfig(**EVIDENCE))
+
+    def run(blocks):
+        return [(e.kind.value, e.t_ns, e.channels, e.message)
+                for e in Pipeline(rec.registry, cfg).run(blocks) if e.source == "lco"]
+
+    whole = run([concat_blocks(fast)])
+    assert any(k == "lco_onset" for k, *_ in whole)
+    small = [b.slice_samples(i, min(i + 37, b.n_samples)) for b in fast
+             for i in range(0, b.n_samples, 37)]
+    small = [dataclasses.replace(b, seq=k) for k, b in enumerate(small)]
+    assert run(small) == whole
+
+
+def test_random_response_that_fooled_the_amplitude_rules_is_not_an_lco():
+    """Issue 11 row 1: independent recordings (a 9-11 Hz mode of 1.3-2 % damping at 0.3 g
+    band rms in patchy turbulence) on which the amplitude rules of issue 4 raise a false
+    KNOCK IT OFF; the evidence test raises none, and still finds an inserted LCO of 6x the
+    band rms."""
+    from testgen import draw_spec, generate
+
+    for seed in (8, 10):
+        rec = generate(draw_spec(seed, band_rms_g=0.3 if seed % 2 else None))
+        old = [e for e in Pipeline(rec.registry).run(rec.blocks) if e.kind.value == "lco_onset"]
+        new = [e for e in Pipeline(rec.registry, PipelineConfig(lco=LcoConfig(**EVIDENCE)))
+               .run(rec.blocks) if e.kind.value == "lco_onset"]
+        assert old and not new, (seed, [e.message for e in old], [e.message for e in new])
+    rec = generate(draw_spec(505, lco=True, lco_ratio=6.0))
+    iv = rec.truth.lco_intervals[0]
+    on = [e for e in Pipeline(rec.registry, PipelineConfig(lco=LcoConfig(**EVIDENCE)))
+          .run(rec.blocks) if e.kind.value == "lco_onset"]
+    assert len(on) == 1 and iv["t_start_ns"] - 1e9 <= on[0].t_ns <= iv["t_end_ns"]
+    assert on[0].value("frequency").value == pytest.approx(iv["frequency_hz"], rel=0.03)
