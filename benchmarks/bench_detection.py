@@ -254,8 +254,9 @@ def independent_lco(ratios, per_ratio: int, lco: LcoConfig, seed_base: int) -> l
 
 def print_independent(args, lco: LcoConfig) -> None:
     fa = independent_free(args.hours, lco, args.ind_seed_base)
+    tuned = args.ind_seed_base < 100_000  # seeds 0-29, 500-519, 1000-1329 tuned the test
     print(f"4. Independent family (testgen/, seeds from {args.ind_seed_base}; "
-          f"{'the family the LCO thresholds were tuned on: seeds 0-29 and 500-519' if args.ind_seed_base < 100 else 'held out: the thresholds were tuned on seeds 0-29 and 500-519'}):")
+          f"{'among the seeds the LCO evidence test was tuned on (0-29, 500-519, 1000-1329)' if tuned else 'held out: the evidence test was tuned on seeds 0-29, 500-519 and 1000-1329'}):")
     print(f"   LCO-free: {fa['recordings']} recordings, {fa['hours']:.2f} h: "
           f"{len(fa['alarms'])} false LCO alarms = {len(fa['alarms']) / fa['hours']:.3f} per hour "
           f"(target 0); detectors at {fa['hours'] * 3600 / fa['detector_s']:.0f}x real time")
@@ -384,7 +385,7 @@ def main(argv=None) -> None:
     ap.add_argument("--family", choices=("simulator", "independent", "both"), default="both",
                     help="simulator/ flights (parts 1-3), the independent generator (part 4)")
     ap.add_argument("--ind-seed-base", type=int, default=100_000,
-                    help="first seed of the independent family (< 100: the tuning seeds)")
+                    help="first seed of the independent family (< 100000: seeds used in tuning)")
     ap.add_argument("--evidence", action="store_true",
                     help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
                          "bands and 6 coherence times of steadiness")

@@ -104,8 +104,8 @@ class WindUp:
 @dataclass(frozen=True)
 class LcoInsert:
     """An LCO added on top of the random response: amplitude on the surface accelerometer (g),
-    the fraction of it the airframe accelerometer sees, its hinge moment (N·m rms-free
-    amplitude) and surface rotation (deg)."""
+    the fraction of it the airframe accelerometer sees, and the amplitudes of its hinge
+    moment (N·m) and surface rotation (deg)."""
 
     t_start_s: float
     t_end_s: float
