@@ -178,6 +178,45 @@ def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_rat
 
 
 @njit(cache=True)
+def _harmonic(tr, f, amp, n_run, col, cyc_t0, cyc_t1, cyc_peak, cyc_n, cyc_head, ptol, sos,
+              fs, in_lco, lco_f):
+    """Whether an oscillation at ``f`` (``amp`` g, a run of ``n_run`` cycles) on track ``tr``
+    is a harmonic: another track of the same channel is in an LCO at f / h (h = 2..5), or
+    runs steadily there over half the time (n_run / 2h cycles, at least 3, each period
+    within ``ptol`` of their median: its band-pass settles more slowly) with at least half
+    the amplitude (a freeplay LCO's acceleration carries strong odd harmonics, and their
+    short cycles would win the race; the alarm is the fundamental's)."""
+    K = cyc_t0.shape[1]
+    per = np.empty(K)
+    for h in range(2, 6):
+        n2 = max(3, n_run // (2 * h))
+        for t2 in range(col.shape[0]):
+            if t2 == tr or col[t2] != col[tr]:
+                continue
+            if in_lco[t2] and abs(f / (h * lco_f[t2]) - 1.0) < 0.05:
+                return True
+            if cyc_n[t2] < n2:
+                continue
+            pk = 0.0
+            for k in range(n2):
+                q = (cyc_head[t2] - n2 + k) % K
+                per[k] = (cyc_t1[t2, q] - cyc_t0[t2, q]) / 1e9
+                pk += cyc_peak[t2, q]
+            srt = np.sort(per[:n2])
+            med = srt[n2 // 2]
+            if med <= 0 or abs(f * med / h - 1.0) >= 0.05:
+                continue
+            steady = True
+            for k in range(n2):
+                if abs(per[k] / med - 1.0) > ptol:
+                    steady = False
+                    break
+            if steady and pk / n2 / _gain(sos, t2, 1.0 / med, fs) >= 0.5 * amp:
+                return True
+    return False
+
+
+@njit(cache=True)
 def _grow(ri, rf, nr):
     """Room for more records (a whole flight in one block can hold many)."""
     ri2 = np.zeros((2 * ri.shape[0], ri.shape[1]), np.int64)
@@ -299,7 +338,6 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     periods = np.empty(K)
     peaks = np.empty(K)
     for tr in range(T):
-        j = col[tr]
         if gap_ns > 0:
             # a hole in the data: the filter restarts and the cycle around it is lost; a
             # short one (a dropped packet) keeps the run of cycles and an LCO in progress
@@ -312,7 +350,11 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                 restart[tr] = True
                 has_prev[tr] = False
                 has_up[tr] = False
-        for i in range(n):
+    # samples outer, tracks inner: a track may look at the others of its channel at the
+    # same sample (a harmonic's track at its fundamental's), whatever the blocking
+    for i in range(n):
+        for tr in range(T):
+            j = col[tr]
             if nr + 4 > ri.shape[0]:
                 ri, rf = _grow(ri, rf, nr)
             cap = ri.shape[0]
@@ -473,6 +515,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                                            band_lo[tr], band_hi[tr], growth_factor,
                                            div, cyc_bg[tr, q0], k_sigma, abs_limit,
                                            min_amp, env_cv, sos, tr, fs, n_coh)
+                            if res[0] and own_coh[tr] and _harmonic(
+                                    tr, res[1], res[2], n_use, col, cyc_t0, cyc_t1, cyc_peak,
+                                    cyc_n, cyc_head, period_tol, sos, fs, in_lco, lco_f):
+                                continue  # the fundamental's track declares it
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
                                 _, f, amp, background, sf, sa, divergent, gn = res
                                 lco_gain[tr] = gn

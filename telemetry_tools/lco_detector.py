@@ -87,7 +87,7 @@ class LcoConfig:
     coherence_times : float
         How many coherence times of the band's own random response an LCO must stay
         steady (frequency and envelope) for: narrow-band random response does so for
-        about one; the chance that it does for k falls off exponentially in k (docs).
+        about one (docs/detectors.md).
         0 (the default while issue 11 is open): off, the amplitude rules of issue 4 (an
         oscillation above ``abs_limit_g`` qualifies whatever the background). 6 with
         ``bank_per_octave = 3``: the evidence test under evaluation (docs/detectors.md).

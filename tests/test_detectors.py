@@ -607,3 +607,21 @@ def test_random_response_that_fooled_the_amplitude_rules_is_not_an_lco():
           .run(rec.blocks) if e.kind.value == "lco_onset"]
     assert len(on) == 1 and iv["t_start_ns"] - 1e9 <= on[0].t_ns <= iv["t_end_ns"]
     assert on[0].value("frequency").value == pytest.approx(iv["frequency_hz"], rel=0.03)
+
+
+def test_evidence_test_declares_an_lco_at_its_fundamental_not_its_third_harmonic():
+    """An LCO whose acceleration carries a strong 3rd harmonic (60 %, as a freeplay LCO's
+    impacts give): the harmonic's narrow band completes its run first (its cycles are three
+    times shorter) and, before the harmonic check, was declared first (scenario (b): 32 Hz
+    for a 10.2 Hz LCO). Now the one onset is at the fundamental."""
+    from testgen import LcoInsert, Mode, RecordingSpec, generate
+
+    li = LcoInsert(40.0, 70.0, 9.0, 0.5, airframe_ratio=0.2, rise_s=0.3, jitter=0.002,
+                   harmonic3=0.6)
+    spec = RecordingSpec(seed=21, duration_s=80.0, modes=(Mode(17.0, 0.03, 0.02, 0.01),),
+                         lcos=(li,))
+    rec = generate(spec)
+    on = [e for e in Pipeline(rec.registry, PipelineConfig(lco=LcoConfig(**EVIDENCE)))
+          .run(rec.blocks) if e.kind.value == "lco_onset"]
+    assert len(on) == 1 and on[0].value("frequency").value == pytest.approx(9.0, rel=0.03)
+    assert 39e9 <= on[0].t_ns <= 70e9
