@@ -337,6 +337,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     nr = 0
     periods = np.empty(K)
     peaks = np.empty(K)
+    # per track, once a block: the band centre and the rotator's step per sample
+    fcs = np.sqrt(band_lo * band_hi)
+    rot_c = np.cos(2 * math.pi * fcs / fs)
+    rot_s = -np.sin(2 * math.pi * fcs / fs)
     for tr in range(T):
         if gap_ns > 0:
             # a hole in the data: the filter restarts and the cycle around it is lost; a
@@ -397,7 +401,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
             y = v
             # the complex envelope at the band's centre: one sample per 1/fc of time
             if own_coh[tr]:
-                fc = math.sqrt(band_lo[tr] * band_hi[tr])
+                fc = fcs[tr]
                 sg = np.int64(math.floor(fc * (ti / 1e9)))
                 if sg != acc_seg[tr]:
                     if acc_n[tr] > 0 and sg == acc_seg[tr] + 1:
@@ -414,7 +418,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                 acc_im[tr] += y * rot_im[tr]
                 acc_n[tr] += 1
                 # the next sample's rotator (exact again at each segment start)
-                c1, s1 = math.cos(2 * math.pi * fc / fs), -math.sin(2 * math.pi * fc / fs)
+                c1, s1 = rot_c[tr], rot_s[tr]
                 rr = rot_re[tr] * c1 - rot_im[tr] * s1
                 rot_im[tr] = rot_re[tr] * s1 + rot_im[tr] * c1
                 rot_re[tr] = rr

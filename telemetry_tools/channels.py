@@ -289,8 +289,6 @@ def resolve_roles(registry: ChannelRegistry) -> RoleMap:
     ValidationError
         Two channels are given the same role.
     """
-    import re
-
     out, notes = {}, []
     specs = list(registry)
     for role, (quantity, standard, pattern) in ROLES.items():

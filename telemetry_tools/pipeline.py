@@ -112,7 +112,9 @@ class Pipeline:
                 continue
             spec = registry.get(ch)
             try:
-                factor = factor_to_canonical(spec.quantity, spec.unit, f"channel {ch!r}")
+                # the role's quantity, not the channel's: a channel given role "q" in deg is
+                # refused, not read as pascals
+                factor = factor_to_canonical(ROLES[role][0], spec.unit, f"channel {ch!r}")
             except UnitError as exc:
                 role_notes.append(f"{exc}: not used as {role}")
                 continue

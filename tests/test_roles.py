@@ -126,3 +126,12 @@ def test_a_units_map_renames_a_column_and_gives_it_a_role(tmp_path):
     m.write_text('[channels.P7]\nunit = "Pa"\nrole = "speed"\n')
     with pytest.raises(ConfigError, match="role='speed'"):
         load_unit_mapping(m)
+
+
+def test_a_role_channel_in_a_unit_of_another_quantity_is_refused_with_a_note():
+    rec = _crossing_flight()
+    reg, blocks = _rename(rec, "qbar_Pa", ChannelSpec("P9", "deg", "angle", 50.0, role="q"))
+    p = Pipeline(reg)
+    assert any("'deg' is not a unit of pressure" in n and "not used as q" in n for n in p.notes)
+    ev = [e for e in p.run(blocks) if e.kind.value == "zero_crossing"]
+    assert ev and all("q" not in [v.name for v in e.values] for e in ev)  # left out, not 0
