@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from .errors import LcoError
+from .errors import LcoError, ValidationError
 
 __all__ = ["main", "build_parser"]
 
@@ -30,9 +30,22 @@ def _cmd_info(args) -> int:
 def _cmd_convert(args) -> int:
     from .convert import convert
 
-    for line in convert(args.input, args.output, units=args.units, group=args.group,
-                        rate_hz=args.rate_hz, time_column=args.time_column,
-                        flight_id=args.flight_id):
+    inputs = list(args.input)
+    output = args.output_opt
+    if output is None:
+        if len(inputs) < 2:
+            raise ValidationError("convert: give the output file (lco convert IN OUT, or "
+                                  "lco convert IN [IN ...] -o OUT)")
+        output = inputs.pop()
+    columns = None
+    if args.columns is not None:
+        columns = [c.strip() for c in args.columns.split(",")]
+        if not all(columns):
+            raise ValidationError(f"--columns {args.columns!r}: an empty name; give "
+                                  "NAME,NAME,... one per column")
+    for line in convert(inputs, output, units=args.units, group=args.group,
+                        rate_hz=args.rate_hz, time_column=args.time_column, columns=columns,
+                        flight_id=args.flight_id, split_held=not args.keep_held):
         print(line)
     return 0
 
@@ -463,14 +476,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("convert", help="convert CSV/Parquet exports to MCAP and back "
                        "(direction from the file suffixes)")
-    s.add_argument("input", help=".csv, .parquet or .mcap")
-    s.add_argument("output", help=".mcap, or .csv/.parquet (one file per group: NAME.GROUP.csv "
-                   "when the recording has several groups)")
+    s.add_argument("input", nargs="+", help=".csv, .parquet or .mcap, then the output unless "
+                   "-o is given; several tables become one recording, a group each")
+    s.add_argument("-o", "--output", dest="output_opt", metavar="OUT",
+                   help=".mcap, or .csv/.parquet (one file per group: NAME.GROUP.csv when the "
+                   "recording has several groups)")
+    s.add_argument("--columns", metavar="NAME,NAME,...", help="column names of a table "
+                   "without a header row")
+    s.add_argument("--keep-held", action="store_true", help="keep columns held between "
+                   "updates at the table's rate (default: carried at their own rate)")
     s.add_argument("--units", metavar="MAP.toml", help="mapping file with channel units "
                    "(see docs/csv_import.md)")
     s.add_argument("--group", help="group name (import) or the one group to export")
-    s.add_argument("--rate-hz", type=float, help="sample rate of the table (default: inferred)")
-    s.add_argument("--time-column", help="name of the time column (default: the first)")
+    s.add_argument("--rate-hz", type=float, help="sample rate of the table: checked against "
+                   "its time column, or the time of a table without one (first row at 0 s)")
+    s.add_argument("--time-column", help="name of the time column (default: the first, when "
+                   "its name or unit says it is a time)")
     s.add_argument("--flight-id", help="flight id stored in the MCAP (default: file stem)")
     s.set_defaults(func=_cmd_convert)
 

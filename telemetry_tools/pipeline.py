@@ -162,11 +162,15 @@ class Pipeline:
             notes.append("no hinge-moment channel (quantity hinge_moment): no zero-crossing "
                          "detection and no near-zero band; LCO onsets cannot say whether the "
                          "surface was unloaded")
-        if not accel and (cfg.lco is not None or cfg.modal is not None):
-            notes.append("no accelerometer (quantity acceleration): the LCO detector"
-                         + (" and the modal tracker do" if cfg.modal is not None else " does")
-                         + " not run")
-        other = [s.name for s in registry if s.quantity == "other"]
+        named = {c for c in ((cfg.lco.channels if cfg.lco else None) or ())} | {
+            c for c in (getattr(cfg.modal, "channels", None) or ())}
+        idle = [w for w, c in (("the LCO detector", cfg.lco), ("the modal tracker", cfg.modal))
+                if c is not None and not getattr(c, "channels", None)]
+        if not accel and idle:
+            notes.append("no accelerometer (quantity acceleration): " + " and ".join(idle)
+                         + (" do" if len(idle) > 1 else " does") + " not run (name channels "
+                         "of another quantity in its 'channels' key to watch them)")
+        other = [s.name for s in registry if s.quantity == "other" and s.name not in named]
         if other:
             notes.append(f"{len(other)} channel(s) of quantity 'other' are recorded but not "
                          f"watched ({', '.join(other[:4])}{', ...' if len(other) > 4 else ''}):"

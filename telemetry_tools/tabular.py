@@ -37,7 +37,7 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -46,15 +46,19 @@ from ._atomic import atomic_path
 from .blocks import Block
 from .channels import QUANTITIES, ROLES, ChannelRegistry, ChannelSpec, default_registry
 from .errors import ConfigError, TableFormatError, ValidationError
+from .units import CANONICAL, UnitError, factor_to_canonical, quantities_of
 
 __all__ = ["TableImport", "UnitMapping", "load_unit_mapping", "read_table", "write_table",
            "TABLE_SUFFIXES"]
 
-TABLE_SUFFIXES = (".csv", ".parquet", ".pq")
+#: text tables (comma- or whitespace-delimited) and Parquet
+TEXT_SUFFIXES = (".csv", ".txt", ".dat", ".tsv")
+TABLE_SUFFIXES = (*TEXT_SUFFIXES, ".parquet", ".pq")
 _TIME_UNITS = {"ns": 1, "us": 1_000, "µs": 1_000, "ms": 1_000_000, "s": 1_000_000_000,
                "sec": 1_000_000_000, "seconds": 1_000_000_000}
 _NAN_TOKENS = frozenset({"", "nan", "NaN", "NAN", "-nan", "-NaN", "+nan"})
 _RATE_TOL = 0.01  # fraction of a period a sample time may sit off the grid
+_HELD_MIN_CHANGES = 16  # changes a column needs before it may be recognised as held
 
 
 @dataclass(frozen=True)
@@ -124,41 +128,61 @@ class TableImport:
     rate_hz: float
     n_rows: int
     max_time_error_ns: int
+    #: every group imported (the table's own, and one per class of held columns) -> rate_hz
+    groups: Mapping[str, float] = None  # type: ignore[assignment]
+    #: what the import did beyond copying: unit conversions, held columns carried apart
+    notes: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if self.groups is None:
+            object.__setattr__(self, "groups", {self.group: self.rate_hz})
 
     @property
     def n_gaps(self) -> int:
         """Breaks in the time column (a new block after a step of several periods)."""
-        return sum(1 for a, b in zip(self.blocks, self.blocks[1:]) if b.t0_ns - a.end_ns > 1)
+        own = [b for b in self.blocks if b.group == next(iter(self.groups))]
+        return sum(1 for a, b in zip(own, own[1:]) if b.t0_ns - a.end_ns > 1)
 
 
 def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
                group: str | None = None, rate_hz: float | None = None,
-               time_column: str | None = None, registry: ChannelRegistry | None = None,
-               block_samples: int | None = None) -> TableImport:
-    """Import a CSV or Parquet table as blocks of one channel group.
+               time_column: str | None = None, columns: Sequence[str] | None = None,
+               registry: ChannelRegistry | None = None, block_samples: int | None = None,
+               split_held: bool = True) -> TableImport:
+    """Import a CSV or Parquet table as blocks of one channel group (and its held columns).
 
     Parameters
     ----------
     path : path-like
-        ``.csv``, ``.parquet`` or ``.pq`` file.
+        ``.csv``, ``.parquet`` or ``.pq`` file. A CSV may be comma- or whitespace-delimited.
     mapping : UnitMapping, optional
         From :func:`load_unit_mapping`.
     group : str, optional
         Group name (default: mapping's, else ``"data"``).
     rate_hz : float, optional
-        Sample rate (default: mapping's, else inferred from the time column).
+        Sample rate. With a time column it must agree with the column's steps (within 1 %);
+        a table without a time column needs it, and its first row is at t = 0. Default: the
+        mapping's, else inferred from the time column.
     time_column : str, optional
-        Name of the time column (default: the first column).
+        Name of the time column (default: the first column, when its name or unit says it is
+        a time).
+    columns : sequence of str, optional
+        Column names of a CSV without a header row.
     registry : ChannelRegistry, optional
         Where units not in the file or mapping are looked up (default registry).
     block_samples : int, optional
         Samples per block (default: one second of data).
+    split_held : bool
+        Carry a column that only changes every H rows on a fixed phase (a slower parameter
+        sampled and held in a fast export) as a channel at ``rate_hz / H`` in a group of
+        its own, losing no value (default True).
 
     Raises
     ------
     TableFormatError
         Naming the file, row and column: missing columns or fields, unparsable cells,
-        repeated or backwards time, irregular sampling, unknown units.
+        repeated or backwards time, irregular sampling, a rate the times contradict, units
+        that are missing (all of them, in one error), unknown or of the wrong quantity.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -169,38 +193,106 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
         raise TableFormatError(str(path), "file does not exist")
     mapping = mapping or UnitMapping(None, None, {})
     registry = registry if registry is not None else default_registry()
+    given_rate = rate_hz or mapping.rate_hz
+    if given_rate is not None and not (math.isfinite(given_rate) and given_rate > 0):
+        raise TableFormatError(str(path), f"rate {given_rate!r} Hz must be a number > 0")
     file_group, file_rate = None, None
-    if suffix == ".csv":
-        names, file_units, t_raw, values, row_of = _read_csv(path, time_column)
+    if suffix in TEXT_SUFFIXES:
+        names, file_units, t_raw, values, row_of = _read_csv(path, time_column, columns,
+                                                             given_rate is not None)
     else:
+        if columns is not None:
+            raise TableFormatError(str(path), "--columns names the columns of a CSV without "
+                                   "a header row; a Parquet file names its own")
         names, file_units, t_raw, values, row_of, file_group, file_rate = _read_parquet(
             path, time_column)
-    time_name, chan_names = names[0], names[1:]
+    time_name = names[0] if t_raw is not None else None
+    chan_names = names[1:] if t_raw is not None else names
     if not chan_names:
-        raise TableFormatError(str(path), "no channel columns besides the time column",
-                               row=row_of(0) - 1 if suffix == ".csv" else None)
+        raise TableFormatError(str(path), "no channel columns besides the time column", row=1)
     missing = [c for c in mapping.channels if c not in chan_names]
     if missing:
         raise TableFormatError(str(path), f"column(s) {missing} named in the mapping file are "
                                f"missing; the header has {names}")
-    t_ns = _time_to_ns(path, time_name, file_units.get(time_name), t_raw, row_of)
-    specs = _channel_specs(path, chan_names, file_units, mapping, registry)
-    if len(t_ns) == 0:
+    t_ns = (_time_to_ns(path, time_name, file_units.get(time_name), t_raw, row_of)
+            if t_raw is not None else None)
+    specs, factors, conversions = _channel_specs(path, chan_names, file_units, mapping, registry)
+    if len(values) == 0:
         raise TableFormatError(str(path), "the table has no data rows")
-    _check_monotonic(path, time_name, t_ns, row_of)
-    if t_ns[0] < 0:
-        raise TableFormatError(str(path), f"time {int(t_ns[0])} ns is negative: recordings use "
-                               "times >= 0 ns (shift the time column, e.g. to the start of "
-                               "the record)", row=row_of(0), column=time_name)
-    rate = rate_hz or mapping.rate_hz or file_rate or _infer_rate(path, time_name, t_ns, row_of)
+    for j, f in factors.items():
+        values[:, j] *= f
+    if t_ns is None:
+        rate = float(given_rate)
+        t_ns = np.round(np.arange(len(values)) * (1e9 / rate)).astype(np.int64)
+    else:
+        _check_monotonic(path, time_name, t_ns, row_of)
+        if t_ns[0] < 0:
+            raise TableFormatError(str(path), f"time {int(t_ns[0])} ns is negative: recordings "
+                                   "use times >= 0 ns (shift the time column, e.g. to the start "
+                                   "of the record)", row=row_of(0), column=time_name)
+        if given_rate is not None and len(t_ns) >= 2:
+            steps = _infer_rate(path, time_name, t_ns, row_of)
+            if abs(given_rate / steps - 1.0) > _RATE_TOL:
+                raise TableFormatError(str(path), f"the rate {given_rate:g} Hz given (--rate-hz "
+                                       "or the mapping's [group] rate_hz) disagrees with the "
+                                       f"time column, whose steps give {steps:g} Hz: drop it to "
+                                       "use the time column's rate, or correct it",
+                                       column=time_name)
+        rate = given_rate or file_rate or _infer_rate(path, time_name, t_ns, row_of)
     values = _narrowest_exact(values)
     group = group or mapping.group or file_group or "data"
-    out_reg = ChannelRegistry(ChannelSpec(s.name, s.unit, s.quantity, rate, s.description,
-                                          s.role) for s in specs)
+    # Validate the whole time column on the table's own grid first (irregular steps, drift).
+    all_names = tuple(s.name for s in specs)
     per_block = int(block_samples or max(1, round(rate)))
-    blocks, err = _segment(path, time_name, t_ns, values, rate, group,
-                           tuple(s.name for s in specs), per_block, row_of)
-    return TableImport(tuple(blocks), out_reg, group, float(rate), len(t_ns), err)
+    blocks, err = _segment(path, time_name, t_ns, values, rate, group, all_names, per_block,
+                           row_of)
+    one_segment = all(b.t0_ns == a.end_ns for a, b in zip(blocks, blocks[1:]))
+    held = _held_columns(values) if split_held else {}
+    notes: list[str] = []
+    if held and not one_segment:
+        notes.append(f"column(s) {[all_names[j] for j in held]} are held between updates but "
+                     "the table has gaps, so they stay at the table's rate")
+        held = {}
+    rates = {s.name: float(rate) for s in specs}
+    descs = {s.name: s.description for s in specs}
+    groups = {group: float(rate)}
+    if held:
+        classes: dict[tuple[int, int], list[int]] = {}
+        for j, hp in held.items():
+            classes.setdefault(hp, []).append(j)
+        keep = [j for j in range(len(specs)) if j not in held]
+        blocks = []
+        if keep:
+            blocks, _ = _segment(path, time_name, t_ns, values[:, keep], rate, group,
+                                 tuple(all_names[j] for j in keep), per_block, row_of)
+        else:
+            del groups[group]
+        for (h, phase), js in sorted(classes.items()):
+            slow = rate / h
+            name = group if not keep and len(classes) == 1 else f"{group}_{slow:g}hz"
+            n = 2
+            while name in groups:
+                name, n = f"{group}_{slow:g}hz_{n}", n + 1
+            groups[name] = slow
+            sel = values[phase::h][:, js]
+            t0 = int(t_ns[0] + round(phase * 1e9 / rate))
+            tt = t0 + np.round(np.arange(len(sel)) * (1e9 / slow)).astype(np.int64)
+            sb, _ = _segment(path, time_name, tt, sel, slow, name,
+                             tuple(all_names[j] for j in js), max(1, round(slow)), row_of)
+            blocks.extend(sb)
+            for j in js:
+                rates[all_names[j]] = slow
+                descs[all_names[j]] = (descs[all_names[j]] + " " if descs[all_names[j]] else ""
+                                       ) + f"[held in the table: a new value every {h} rows]"
+            notes.append(f"column(s) {[all_names[j] for j in js]} change only every {h} rows: "
+                         f"a {slow:g} Hz parameter sampled and held at {rate:g} Hz, carried as "
+                         f"group {name!r} at {slow:g} Hz")
+        blocks.sort(key=lambda b: (b.t0_ns, b.group))
+    out_reg = ChannelRegistry(ChannelSpec(s.name, s.unit, s.quantity, rates[s.name],
+                                          descs[s.name], s.role) for s in specs)
+    notes[:0] = conversions
+    return TableImport(tuple(blocks), out_reg, group, float(rate), len(t_ns), err,
+                       groups, tuple(notes))
 
 
 def write_table(path: str | os.PathLike, df: pd.DataFrame) -> None:
@@ -220,7 +312,7 @@ def write_table(path: str | os.PathLike, df: pd.DataFrame) -> None:
     if missing:
         raise ValidationError(f"{path}: no unit for column(s) {missing} (df.attrs['units'])")
     with atomic_path(path) as tmp:
-        if suffix == ".csv":
+        if suffix in TEXT_SUFFIXES:
             with open(tmp, "w", newline="", encoding="utf-8") as f:
                 f.write(",".join(["t_ns", *df.columns]) + "\n")
                 f.write(",".join(["ns", *[units[c] for c in df.columns]]) + "\n")
@@ -251,20 +343,53 @@ def _split_header(line: str) -> list[str]:
     return [c.strip().strip('"').strip() for c in line.rstrip("\r\n").split(",")]
 
 
-def _read_csv(path: Path, time_column: str | None):
+def _is_time_name(name: str) -> bool:
+    return bool(re.search(r"(?:^|_)(ns|us|ms|s)$", name)) or name.lower() in ("time", "t")
+
+
+def _whitespace_to_commas(raw: bytes) -> bytes:
+    """A whitespace-delimited table (spaces or tabs, any number) as a comma-separated one."""
+    raw = raw.replace(b"\r\n", b"\n")
+    raw = re.sub(rb"(?m)^[ \t]+|[ \t]+$", b"", raw)
+    return re.sub(rb"[ \t]+", b",", raw)
+
+
+def _read_csv(path: Path, time_column: str | None, columns: Sequence[str] | None,
+              rate_known: bool):
     raw = path.read_bytes()
     if raw.startswith(b"\xef\xbb\xbf"):
         raw = raw[3:]
     if b"\n" not in raw and b"\r" in raw:  # classic Mac line endings
         raw = raw.replace(b"\r", b"\n")
+    nl = raw.find(b"\n")
+    first = raw[: nl if nl >= 0 else len(raw)]
+    if b"," not in first and re.search(rb"\S[ \t]+\S", first):
+        raw = _whitespace_to_commas(raw)
     text_head = raw[:65536].decode("utf-8", errors="replace").splitlines()
     if not text_head:
         raise TableFormatError(str(path), "file is empty", row=1)
-    names = _split_header(text_head[0])
-    # A trailing comma on every line (common in exports) gives an empty last name.
-    trailing = bool(names) and names[-1] == ""
+    fields = _split_header(text_head[0])
+    # A trailing comma on every line (common in exports) gives an empty last field.
+    trailing = len(fields) > 1 and fields[-1] == ""
     if trailing:
-        names = names[:-1]
+        fields = fields[:-1]
+    headerless = all(f != "" and _is_number(f) for f in fields)
+    if columns is not None:
+        if not headerless:
+            raise TableFormatError(str(path), f"row 1 is a header ({fields}): --columns names "
+                                   "the columns of a table without one; drop --columns (rename "
+                                   "a column with the mapping file's 'name' key)", row=1)
+        names = [str(c).strip() for c in columns]
+        if len(names) != len(fields):
+            raise TableFormatError(str(path), f"--columns gives {len(names)} name(s) {names} "
+                                   f"for rows of {len(fields)} fields", row=1)
+        n_header = 0
+    elif headerless:
+        raise TableFormatError(str(path), f"row 1 holds numbers, not column names: the table "
+                               f"has no header row; name its {len(fields)} columns with "
+                               "--columns NAME,NAME,...", row=1)
+    else:
+        names, n_header = fields, 1
     empty = [i + 1 for i, n in enumerate(names) if not n]
     if empty:
         raise TableFormatError(str(path), f"header has empty column name(s) at position(s) "
@@ -272,18 +397,12 @@ def _read_csv(path: Path, time_column: str | None):
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise TableFormatError(str(path), f"duplicated column name(s) {dup}", row=1)
-    n_header = 1
     file_units: dict[str, str] = {}
-    if len(text_head) > 1:
+    if n_header == 1 and len(text_head) > 1:
         second = _split_header(text_head[1])
         if trailing and second and second[-1] == "":
             second = second[:-1]
         if second and not _is_number(second[0]):
-            if second[0] not in _TIME_UNITS and second[0] != "":
-                raise TableFormatError(str(path), f"cannot parse {second[0]!r} as a time (a "
-                                       "units row under the header starts with the time unit: "
-                                       f"one of {sorted(_TIME_UNITS)})", row=2,
-                                       column=names[0])
             if len(second) != len(names):
                 raise TableFormatError(str(path), f"units row has {len(second)} fields, the "
                                        f"header has {len(names)}", row=2)
@@ -305,19 +424,35 @@ def _read_csv(path: Path, time_column: str | None):
         m = re.search(r"line (\d+)", str(exc))
         row = n_header + int(m.group(1)) if m else None
         raise TableFormatError(str(path), f"cannot parse: {exc}", row=row) from None
+    except pd.errors.EmptyDataError:
+        df = pd.DataFrame({n: pd.Series([], dtype=str) for n in names})
     if trailing:
-        df = df.iloc[:, :-1]
+        df = df.iloc[:, : len(names)]
     if time_column is not None:
         if time_column not in names:
             raise TableFormatError(str(path), f"time column {time_column!r} is missing; the "
                                    f"header has {names}", row=1)
         names = [time_column] + [n for n in names if n != time_column]
-    cols = names[1:]
+        has_time = True
+    else:
+        has_time = _is_time_name(names[0]) or file_units.get(names[0]) in _TIME_UNITS
+    if has_time:
+        unit = file_units.get(names[0])
+        if unit is not None and unit not in _TIME_UNITS:
+            raise TableFormatError(str(path), f"cannot parse {unit!r} as a time (a units row "
+                                   "under the header starts with the time unit: one of "
+                                   f"{sorted(_TIME_UNITS)})", row=2, column=names[0])
+    elif not rate_known:
+        raise TableFormatError(str(path), f"cannot tell the unit of the time column "
+                               f"{names[0]!r}: name it t_ns or t_s, or give ns, us, ms or s in "
+                               "the units row; a table without a time column needs --rate-hz "
+                               "(its first row is then at t = 0)", column=names[0])
+    cols = names[1:] if has_time else names
     values = np.empty((len(df), len(cols)), dtype=np.float64)
     for j, c in enumerate(cols):
         values[:, j] = _parse_column(path, c, df[c], n_header)
     row_of = lambda i: n_header + 1 + int(i)  # noqa: E731 - 1-based line number of data row i
-    return names, file_units, df[names[0]], values, row_of
+    return names, file_units, (df[names[0]] if has_time else None), values, row_of
 
 
 def _check_field_counts(path: Path, data: bytes, n_fields: int, n_header: int) -> None:
@@ -470,27 +605,62 @@ def _time_to_ns(path: Path, name: str, unit: str | None, t_raw: pd.Series, row_o
 
 
 def _channel_specs(path: Path, names, file_units, mapping: UnitMapping,
-                   registry: ChannelRegistry) -> list[ChannelSpec]:
-    specs = []
-    for c in names:
+                   registry: ChannelRegistry):
+    """Channel specs in canonical units, the factors that convert each column to them, and
+    a note per converted column. Every column that cannot be imported is named in one
+    error."""
+    specs, factors, notes = [], {}, []
+    problems: list[tuple[str, str]] = []
+    no_unit: list[str] = []
+    for j, c in enumerate(names):
         m = mapping.channels.get(c, {})
         known = registry.get(c) if c in registry else None
         unit = file_units.get(c) or m.get("unit") or (known.unit if known else None)
         if not unit:
-            raise TableFormatError(str(path), "no unit for this column: add a units row under "
-                                   "the header or list it in a mapping file (--units)", column=c)
-        for other, where in ((m.get("unit"), "the mapping file"),
-                             (known.unit if known else None, "the channel registry")):
-            if other and other != unit:
-                raise TableFormatError(str(path), f"unit {unit!r} disagrees with {other!r} in "
-                                       f"{where}", column=c)
-        quantity = m.get("quantity") or (known.quantity if known else "other")
-        desc = m.get("description") or (known.description if known else "")
+            no_unit.append(c)
+            continue
+        if file_units.get(c) and m.get("unit") and file_units[c] != m["unit"]:
+            problems.append((c, f"unit {file_units[c]!r} in the units row disagrees with "
+                                f"{m['unit']!r} in the mapping file"))
+            continue
+        quantity = m.get("quantity") or (known.quantity if known else None)
+        if quantity is None:
+            quantity = _guess_quantity(m.get("name", c), unit, m.get("role", ""))
         try:
-            specs.append(ChannelSpec(m.get("name", c), unit, quantity, 0.0, desc,
+            factor = factor_to_canonical(quantity, unit)
+        except UnitError as exc:
+            problems.append((c, exc.args[0] + (f" (channel {c!r} of the registry is "
+                                               f"{known.quantity} in {known.unit!r})"
+                                               if known else "")))
+            continue
+        canon = CANONICAL.get(quantity, unit)
+        if known and quantity not in CANONICAL and unit != known.unit:
+            problems.append((c, f"unit {unit!r} disagrees with {known.unit!r} in the channel "
+                                "registry"))
+            continue
+        desc = m.get("description") or (known.description if known else "")
+        if factor != 1.0:
+            factors[j] = factor
+            notes.append(f"column {c!r}: {unit} converted to {canon} (x {factor:.10g})")
+        try:
+            specs.append(ChannelSpec(m.get("name", c), canon, quantity, 0.0, desc,
                                      m.get("role", "")))
         except ValidationError as exc:
-            raise TableFormatError(str(path), str(exc), column=c) from None
+            problems.append((c, str(exc)))
+    if no_unit:
+        problems.insert(0, (no_unit[0], "no unit for this column: add a units row under the "
+                                        "header or list it in a mapping file (--units)"
+                            if len(no_unit) == 1 and not problems else
+                            f"no unit for column(s) {no_unit}: add a units row under the "
+                            "header or list them in a mapping file (--units)"))
+    if len(problems) == 1:
+        raise TableFormatError(str(path), problems[0][1], column=problems[0][0])
+    if problems:
+        raise TableFormatError(str(path), f"{len(problems)} problems with the columns: "
+                               + "; ".join(f"[{i + 1}] {why}" if why.startswith("no unit")
+                                           else f"[{i + 1}] column {c!r}: {why}"
+                                           for i, (c, why) in enumerate(problems)),
+                               column=problems[0][0])
     seen = {}
     for c, s in zip(names, specs):
         if s.name in seen:
@@ -498,7 +668,40 @@ def _channel_specs(path: Path, names, file_units, mapping: UnitMapping,
                                    f"be channel {s.name!r}: rename one in the mapping file",
                                    column=c)
         seen[s.name] = c
-    return specs
+    return specs, factors, notes
+
+
+def _guess_quantity(name: str, unit: str, role: str) -> str:
+    """The quantity of a column that names none: the one its unit belongs to, or, for a unit
+    of several (``g``: acceleration or load factor; ``1``: load factor or Mach), the one its
+    role or name says (``NZ_CG`` in g is a load factor, ``AZ_TIP`` in g an acceleration)."""
+    found = quantities_of(unit)
+    if len(found) <= 1:
+        return found[0] if found else "other"
+    for r, (q, _, pattern) in ROLES.items():
+        if q in found and (role == r or (not role and re.search(pattern, name, re.I))):
+            return q
+    return "acceleration" if "acceleration" in found else "other"
+
+
+def _held_columns(values: np.ndarray) -> dict[int, tuple[int, int]]:
+    """Columns whose every change falls on rows ``phase + k*H`` (H >= 2): a parameter sampled
+    and held in a faster table. Decimating them by H on that phase loses no value.
+
+    Needs at least ``_HELD_MIN_CHANGES`` changes, so a rarely switching discrete does not
+    pass by chance (16 changes on a common phase of 2 at random: p = 2**-15).
+    """
+    out = {}
+    for j in range(values.shape[1]):
+        x = values[:, j]
+        same = (x[1:] == x[:-1]) | (np.isnan(x[1:]) & np.isnan(x[:-1]))
+        idx = np.flatnonzero(~same) + 1
+        if len(idx) < _HELD_MIN_CHANGES:
+            continue
+        h = int(np.gcd.reduce(np.diff(idx)))
+        if 2 <= h <= len(x) // _HELD_MIN_CHANGES:
+            out[j] = (h, int(idx[0] % h))
+    return out
 
 
 def _narrowest_exact(values: np.ndarray) -> np.ndarray:

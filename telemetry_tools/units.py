@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from .errors import ValidationError
 
-__all__ = ["CANONICAL", "factor_to_canonical", "accepted_units", "UnitError"]
+__all__ = ["CANONICAL", "factor_to_canonical", "accepted_units", "quantities_of", "UnitError"]
 
 _G = 9.80665
 _LBF = 4.4482216152605
@@ -53,6 +53,12 @@ class UnitError(ValidationError):
 def accepted_units(quantity: str) -> list[str]:
     """The unit spellings converted for ``quantity`` (empty: any unit is kept as it is)."""
     return list(_TABLE[quantity][1]) if quantity in _TABLE else []
+
+
+def quantities_of(unit: str) -> list[str]:
+    """The quantities ``unit`` is a spelling of (``"Pa"``: pressure; ``"g"``: acceleration and
+    load_factor)."""
+    return [q for q, (_, t) in _TABLE.items() if unit in t]
 
 
 def factor_to_canonical(quantity: str, unit: str, where: str = "") -> float:

@@ -120,7 +120,7 @@ def test_missing_units_and_columns(tmp_path):
     with pytest.raises(TableFormatError, match=r"column\(s\) \['gone_g'\] .* are missing"):
         read_table(p, mapping=load_unit_mapping(mp))
     p = write(tmp_path, "t_ns,nz_g\nns,m/s^2\n0,1\n500000,2\n")
-    with pytest.raises(TableFormatError, match="disagrees with 'g' in the channel registry"):
+    with pytest.raises(TableFormatError, match="'m/s\\^2' is not a unit of load_factor"):
         read_table(p)
 
 
