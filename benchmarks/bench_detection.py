@@ -25,6 +25,12 @@
    every other one at 0.3 g band rms) for ``--hours``, and inserted LCOs at amplitude ratios
    1-6 to the band rms of the random response around them: PoD and delay against the ratio.
 
+5. **Slow zero crossings** (``testgen.slow_windup_spec``): wind-up turns taking the static
+   moment through zero at 5-15 N·m/s under a dynamic moment of 5-25 N·m rms, once with the
+   dynamic part in the modes as drawn and once in a 2 Hz mode with a +-25 N·m band (the
+   chatter case). Per pass: crossings found (one expected), Nz error against the truth and
+   whether it lies within the stated 95 % interval, time error and its interval.
+
 Targets (issue 4): zero false alarms over >= 10 h; every LCO >= 0.05 g detected; median
 delay <= 1.5 s at 5-15 Hz. Issue 11: the same on the independent family.
 """
@@ -283,6 +289,58 @@ def print_independent(args, lco: LcoConfig) -> None:
               f"{x['frequency_hz']:.1f} Hz, {x['mode_distance']:.1f} half-bandwidths from a mode")
 
 
+# -- 5. Slow zero crossings -------------------------------------------------------------------
+
+
+def score_crossings(n: int, seed_base: int, low_mode_hz: float | None) -> dict:
+    from testgen import generate, slow_windup_spec
+    from telemetry_tools.zero_crossing import ZeroCrossingConfig
+
+    rows, extra, missed, n_pass = [], 0, 0, 0
+    for seed in range(seed_base, seed_base + n):
+        rec = generate(slow_windup_spec(seed, low_mode_hz=low_mode_hz))
+        cfg = PipelineConfig(zero_crossing=(ZeroCrossingConfig(
+            channel="HM_ELEV_L", **({"band_nm": 25.0} if low_mode_hz else {})),))
+        ev = [e for e in Pipeline(rec.registry, cfg).run(rec.blocks)
+              if e.kind.value == "zero_crossing"]
+        used = set()
+        for z in rec.truth.crossings:
+            n_pass += 1
+            near = [e for e in ev if abs(e.t_ns - z["t_ns"]) < 20e9 and id(e) not in used]
+            if not near:
+                missed += 1
+                continue
+            e = min(near, key=lambda e: abs(e.t_ns - z["t_ns"]))
+            used.add(id(e))
+            names = {q.name for q in e.values}
+            nz_err = e.value("nz").value - z["nz_g"] if "nz" in names else math.nan
+            nz_ci = e.value("nz_ci95").value if "nz_ci95" in names else math.nan
+            rows.append({"nz_err": nz_err, "nz_ci": nz_ci, "t_err": (e.t_ns - z["t_ns"]) / 1e9,
+                         "t_ci": e.value("t_ci95").value})
+        extra += len(ev) - len(used)
+    return {"passes": n_pass, "rows": rows, "extra": extra, "missed": missed, "recordings": n}
+
+
+def print_crossings(args) -> None:
+    print(f"5. Slow zero crossings (independent family, testgen.slow_windup_spec, seeds from "
+          f"{args.ind_seed_base + 80_000}; 5-15 N·m/s, 5-25 N·m rms dynamic moment):")
+    for low, label in ((None, "dynamic moment in the drawn modes, default band"),
+                       (2.0, "dynamic moment in a 2 Hz mode, +-25 N·m band")):
+        r = score_crossings(args.crossings, args.ind_seed_base + 80_000, low)
+        x = r["rows"]
+        nz = np.array([abs(q["nz_err"]) for q in x])
+        ok = np.array([abs(q["nz_err"]) <= 0.05 or abs(q["nz_err"]) <= q["nz_ci"] for q in x])
+        in_ci = np.array([abs(q["nz_err"]) <= q["nz_ci"] for q in x])
+        t_in = np.array([abs(q["t_err"]) <= q["t_ci"] for q in x])
+        print(f"   {label}: {r['recordings']} recordings, {r['passes']} passes: "
+              f"{r['missed']} missed, {r['extra']} extra crossings (chatter); "
+              f"|Nz error| median {np.nanmedian(nz):.3f} g, max {np.nanmax(nz):.3f} g, "
+              f"<= 0.05 g in {np.mean(nz <= 0.05):.0%}; within the 95 % interval "
+              f"{np.mean(in_ci):.0%}; either {np.mean(ok):.0%} (target >= 95 %); "
+              f"|time error| median {np.median([abs(q['t_err']) for q in x]):.2f} s, within "
+              f"its interval {np.mean(t_in):.0%}")
+
+
 # -- 3. Modal set ---------------------------------------------------------------------------
 
 MODAL = {"modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 13.5},
@@ -389,11 +447,15 @@ def main(argv=None) -> None:
     ap.add_argument("--evidence", action="store_true",
                     help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
                          "bands and 6 coherence times of steadiness")
+    ap.add_argument("--crossings", type=int, default=40,
+                    help="recordings of part 5 (slow zero crossings), each way; 0: skip")
     args = ap.parse_args(argv)
     lco = LcoConfig(relaxed_cycles=args.relaxed_cycles,
                     **(dict(bank_per_octave=3, coherence_times=6.0) if args.evidence else {}))
     t_all = time.perf_counter()
     if args.family in ("independent", "both"):
+        if args.crossings:
+            print_crossings(args)
         print_independent(args, lco)
         if args.family == "independent":
             print(f"total {time.perf_counter() - t_all:.0f} s")

@@ -217,6 +217,9 @@ class FlightContext:
         self._hold_ns = None if max_hold_s is None else int(max_hold_s * 1e9)
         self._now_ns: int | None = None  # latest stream time seen in any group
         self._first_above: dict[tuple[str, float], int | None] = {}
+        #: True while the events of the stream's end are built (everything has arrived);
+        #: a builder can tell a held-too-long event (data still to come) from the end.
+        self.finalising = False
 
     def watch_level(self, name: str, level: float) -> None:
         """Remember the first time series ``name`` reaches ``level`` (the take-off, when
@@ -292,6 +295,7 @@ class FlightContext:
             (out if final or ready or stale else keep).append(w)
         self._waiting = keep
         events = []
+        self.finalising = final
         for w in out:  # a builder returns an event, several, or None (no event after all)
             built = w.build(self)
             if isinstance(built, list):

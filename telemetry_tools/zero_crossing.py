@@ -3,10 +3,10 @@
 On a hinge-moment channel: the on-ground reading is taken as the zero (seed 000, section
 2.4; reported as a ``zero_offset`` event, never as a crossing), the signal is smoothed by a
 2nd-order Butterworth low-pass whose low-frequency delay is removed from every reported
-time, and a crossing is reported once the moment has moved past the hysteresis on the new
-side (so noise near zero makes no crossings); its time is the last sign change before that.
-The crossing time is fitted on the load trend on both sides of zero (see
-``ZeroCrossingConfig.fit_band``). A near-zero band (default +-2 % of the limit load) gives
+time. Crossings come one per pass of the static moment through zero, confirmed against the
+level of the dynamic part and placed at the zero of a robust trend fit with 95 % intervals
+on the time and on Nz (see :mod:`._zc_pass` and docs/detectors.md). A near-zero band
+(default +-2 % of the limit load) gives
 ``zero_band_enter`` /
 ``zero_band_exit`` (with the dwell). :attr:`ZeroCrossingDetector.guidance` is what the
 ground station shows the pilot's controller.
@@ -19,17 +19,26 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+from scipy import signal, stats
 
-from ._zc_kernels import (CROSSING, ENTER, F_PREV_Y, I_BAND_T0, I_H_HEAD, I_H_N, I_HAS_LC,
-                          I_HAS_PEND, I_HAS_PREV, I_IN_BAND, I_PEND_T, I_PREV_T, I_R_HEAD,
-                          I_R_N, I_SIDE, F_PEND_RATE, fit_crossing, new_state, ring_rate,
+from ._zc_kernels import (CROSSING, ENTER, F_PREV_Y, I_BAND_T0, I_H_N, I_HAS_LC,
+                          I_HAS_PEND, I_HAS_PREV, I_IN_BAND, I_PREV_T, I_R_HEAD,
+                          I_R_N, I_SIDE, new_state, ring_rate,
                           zc_block)
+from ._zc_pass import PassFit, PassTracker, line_at, robust_line
 from .blocks import Block
 from .detector_base import FLIGHT_KEYS, FlightContext, StreamFilter, config_from, require
 from .events import Event, EventKind, Quantity, Severity
 
 __all__ = ["ZeroCrossingConfig", "ZeroCrossingDetector", "Guidance"]
+
+#: Nz at a crossing is fitted (against the moment) over this far either side of it: the
+#: gust part of Nz, correlated over a second or so, must average out.
+NZ_HALF_WINDOW_NS = 10_000_000_000
+#: The 95 % intervals use Student's t on the effective number of independent samples, at
+#: least this many (a residual correlated over the whole stretch gives an n_eff near 1,
+#: whose t quantile, 12.7, says more about the estimate of n_eff than about the error).
+MIN_N_EFF = 6.0
 
 
 @dataclass(frozen=True)
@@ -47,8 +56,9 @@ class ZeroCrossingConfig:
     smoothing_hz : float
         Cut-off of the smoothing low-pass.
     hysteresis_nm : float, optional
-        Distance past zero that confirms a crossing and leaves the band (default: a quarter
-        of the band).
+        Distance past the band that leaves it (default: a quarter of the band); when set,
+        also the least distance past zero that confirms a pass (otherwise four times the
+        dynamic level alone, see docs/detectors.md).
     offset_nm : float, optional
         Zero of the channel; ``None``: measured on the ground (dynamic pressure below
         ``ground_q_pa`` for at least ``ground_min_s``).
@@ -173,6 +183,11 @@ class ZeroCrossingDetector:
         self._last_raw: float | None = None  # last good raw sample (masked samples hold it)
         self._guidance: Guidance | None = None
         self._rate_hz = None
+        self._passes = PassTracker(c.fit_window_s, c.fit_band[1] * c.band,
+                                   c.fit_band[0] * c.band, c.hysteresis_nm or 0.0)
+        self._max_abs_nm = 0.0   # largest airborne |moment|: does the band cover it all?
+        self._n_airborne = 0
+        self._t_first_air: int | None = None
 
     # -- properties ------------------------------------------------------------------------
 
@@ -240,7 +255,7 @@ class ZeroCrossingDetector:
                           st["si"], st["sf"], st["rt"], st["ry"], st["ht"], st["hy"])
         for (kind, t_ns, band_t0), (yv, rate) in zip(ri.tolist(), rf.tolist()):
             if kind == CROSSING:
-                self._crossing(t_ns, rate)
+                continue  # crossings come from the pass fits (see _publish)
             else:
                 self._band_event(EventKind.ZERO_BAND_ENTER if kind == ENTER
                                  else EventKind.ZERO_BAND_EXIT, t_ns, yv, rate, band_t0)
@@ -261,6 +276,12 @@ class ZeroCrossingDetector:
         ys = y[sel]
         self.context.update(self._hm_key, tc[sel], ys)
         self.context.update(self._band_key, tc[sel], (np.abs(ys) < self.config.band).astype(float))
+        self._max_abs_nm = max(self._max_abs_nm, float(np.max(np.abs(ys))))
+        if self._t_first_air is None:
+            self._t_first_air = int(tc[sel][0])
+        self._n_airborne += len(ys)
+        for f in self._passes.update(tc[sel], ys):
+            self._pass_crossing(f)
 
     def _update_guidance(self) -> None:
         c = self.config
@@ -278,10 +299,12 @@ class ZeroCrossingDetector:
 
     def finish(self) -> list[Event]:
         events = self._drain(final=True)
+        for f in self._passes.flush():
+            self._pass_crossing(f)
+        events += self._band_covers_all()
         if self._st is not None:
             si, sf = self._st["si"], self._st["sf"]
-            if si[I_HAS_PEND]:
-                self._emit_pending()
+            si[I_HAS_PEND] = 0
             if si[I_IN_BAND] and si[I_HAS_PREV]:
                 self._band_event(EventKind.ZERO_BAND_EXIT, int(si[I_PREV_T]), float(sf[F_PREV_Y]),
                                  self._rate(), int(si[I_BAND_T0]), final=True)
@@ -293,21 +316,12 @@ class ZeroCrossingDetector:
         st = self._st
         return float(ring_rate(st["rt"], st["ry"], st["si"][I_R_HEAD], st["si"][I_R_N]))
 
-    def _emit_pending(self) -> None:
-        st, c = self._st, self.config
-        si, sf = st["si"], st["sf"]
-        t_ns, rate = fit_crossing(st["ht"], st["hy"], si[I_H_HEAD], si[I_H_N], si[I_PEND_T],
-                                  sf[F_PEND_RATE], c.fit_band[0] * c.band, c.fit_band[1] * c.band)
-        self._crossing(int(t_ns), float(rate))
-        si[I_HAS_PEND] = 0
-        si[I_H_N] = 0  # the next crossing is fitted on its own approach
-
     def _after_gap(self) -> None:
         """A data gap: the smoothed signal, rate and sides start again (an open band closes
         at the last sample before the gap, a confirmed crossing is reported)."""
         si, sf = self._st["si"], self._st["sf"]
-        if si[I_HAS_PEND]:
-            self._emit_pending()
+        for f in self._passes.flush():
+            self._pass_crossing(f)
         if si[I_IN_BAND] and si[I_HAS_PREV]:
             self._band_event(EventKind.ZERO_BAND_EXIT, int(si[I_PREV_T]), float(sf[F_PREV_Y]),
                              self._rate(), int(si[I_BAND_T0]), why="data gap")
@@ -422,25 +436,90 @@ class ZeroCrossingDetector:
                 vals.append(Quantity(name, v, unit))
         return tuple(vals)
 
-    def _crossing(self, t_ns: int, rate: float) -> None:
-        """Schedule the crossing event (the flight values may arrive in a later block)."""
+    def _pass_crossing(self, f: PassFit) -> None:
+        """Schedule the crossing event of one pass; it is built once the flight values cover
+        the fitted stretch (Nz is fitted over the same stretch)."""
         c = self.config
-        needs = tuple(FLIGHT_KEYS)
-        direction = "decreasing" if rate < 0 else "increasing"
+        direction = "decreasing" if f.rate_nm_s < 0 else "increasing"
+        t_ns = f.t_ns
 
         def build(ctx):
             if self._on_ground(ctx, t_ns):
                 return None
-            flight = self._flight_values(ctx, t_ns)
+            flight = list(self._flight_values(ctx, t_ns))
+            nz = self._nz_over_pass(ctx, f)
+            flight = [q for q in flight if q.name != "nz"]  # Nz is the fitted one or none
+            if nz is not None:
+                flight[:0] = [Quantity("nz", nz[0], "g"), Quantity("nz_ci95", nz[1], "g")]
+            tci = f.t_sd_s * float(stats.t.ppf(0.975, max(f.n_eff, MIN_N_EFF) - 2))
+            nz_txt = (f" at Nz {nz[0]:.2f}±{nz[1]:.2f} g" if nz is not None else
+                      " [Nz not fitted: flight data late or missing]")
+            fit_txt = f", t ±{tci:.2f} s" if f.fitted else " (sign change: too few samples)"
             return Event(EventKind.ZERO_CROSSING, t_ns, self.name, Severity.ADVISORY, (c.channel,),
-                         f"crosses zero ({direction}, {rate:+.0f} N·m/s)"
+                         f"crosses zero ({direction}, {f.rate_nm_s:+.1f} N·m/s){nz_txt}{fit_txt}"
                          + ("" if self._offset is not None else " [zero not measured on ground]")
                          + ("" if flight else " [no flight data at this time]"),
-                         values=(Quantity("rate", rate, "N·m/s"),
-                                 Quantity("offset", self._offset or 0.0, "N·m")) + flight)
+                         values=(Quantity("rate", f.rate_nm_s, "N·m/s"),
+                                 Quantity("offset", self._offset or 0.0, "N·m"),
+                                 Quantity("t_ci95", tci, "s"),
+                                 Quantity("dynamic_level", f.level_nm, "N·m"),
+                                 Quantity("hysteresis", f.hysteresis_nm, "N·m"))
+                         + tuple(flight))
 
-        # known when the block that confirmed it ends (a live hold counts from there)
-        self.context.when_available(t_ns, needs, build, known_ns=self._expected_ns)
+        # Built once the flight values and the smoothed moment (the Nz fit needs both over
+        # the same stretch, whatever the order in which the groups' blocks arrive) reach
+        # the stretch's end; a live hold counts from there.
+        wait = max(f.window_ns[1], t_ns + NZ_HALF_WINDOW_NS)
+        self.context.when_available(wait, (*FLIGHT_KEYS, self._hm_key), build,
+                                    known_ns=max(wait, self._expected_ns or wait))
+
+    def _nz_over_pass(self, ctx: FlightContext, f: PassFit) -> tuple[float, float] | None:
+        """Nz at zero moment from a robust line of Nz against the smoothed moment over
+        +-NZ_HALF_WINDOW_NS around the crossing, and its standard error. Against the moment,
+        not time: the static moment follows Nz whatever the manoeuvre's shape in time, so
+        the stretch can be long enough for the gust part of Nz (correlated over a second or
+        so) to average out."""
+        nzb, hmb = ctx.series.get("nz_g"), ctx.series.get(self._hm_key)
+        if nzb is None or hmb is None or len(nzb.t) < 10 or len(hmb.t) < 10:
+            return None
+        th = np.fromiter(hmb.t, dtype=np.int64, count=len(hmb.t))
+        m = np.fromiter(hmb.v, dtype=float, count=len(hmb.v))
+        tn = np.fromiter(nzb.t, dtype=np.int64, count=len(nzb.t))
+        vn = np.fromiter(nzb.v, dtype=float, count=len(nzb.v))
+        if not ctx.finalising and not (ctx.covers("nz_g", f.t_ns + NZ_HALF_WINDOW_NS)
+                                       and ctx.covers(self._hm_key, f.t_ns + NZ_HALF_WINDOW_NS)):
+            return None  # held too long (live): no fit on part of the stretch
+        lo = max(f.t_ns - NZ_HALF_WINDOW_NS, tn[0])
+        hi = min(f.t_ns + NZ_HALF_WINDOW_NS, tn[-1])
+        sel = (th >= lo) & (th <= hi)
+        if np.count_nonzero(sel & (m > 0)) < 10 or np.count_nonzero(sel & (m < 0)) < 10:
+            return None
+        nz = np.interp(th[sel], tn, vn)
+        ok = np.isfinite(nz) & np.isfinite(m[sel])
+        if ok.sum() < 20:
+            return None
+        fit = robust_line(m[sel][ok], nz[ok])
+        v, sd = line_at(fit, 0.0)
+        # the 95 % half-width, on the Student t of the effective number of samples
+        n_eff = max(fit.n / fit.tau_int, MIN_N_EFF)
+        return (v, sd * float(stats.t.ppf(0.975, n_eff - 2))) if math.isfinite(v) else None
+
+    def _band_covers_all(self) -> list[Event]:
+        """Said once, at the end: every airborne sample was inside the near-zero band."""
+        c = self.config
+        if not self._n_airborne or self._max_abs_nm >= c.band:
+            return []
+        setting = ("band_nm" if c.band_nm is not None else
+                   f"limit_load_nm = {c.limit_load_nm:g} N·m x band_fraction = "
+                   f"{c.band_fraction:g}")
+        return [Event(EventKind.NOTE, self._t_first_air or 0, self.name, Severity.CAUTION,
+                      (c.channel,),
+                      f"the near-zero band (+-{c.band:.0f} N·m, {setting}) covers the whole "
+                      f"recording (largest airborne |moment| {self._max_abs_nm:.0f} N·m): "
+                      "every sample counts as near zero; set limit_load_nm (or band_nm) for "
+                      "this gauge",
+                      values=(Quantity("band", c.band, "N·m"),
+                              Quantity("max_abs_moment", self._max_abs_nm, "N·m")))]
 
     def _on_ground(self, ctx: FlightContext, t_ns: int) -> bool:
         q = ctx.value("dynamic_pressure_pa", t_ns)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from dataclasses import replace as _replace
 
 import numpy as np
 from scipy import signal
@@ -390,3 +391,25 @@ def draw_spec(seed: int, *, lco: bool = False, lco_ratio: float | None = None,
         hinge_nm_per_g=sign * per_g, nz_zero_g=nz_zero,
         hinge_offset_nm=float(rng.normal(0, 0.01 * hm_range)) if ground else 0.0,
         hinge_noise_nm=max(0.1, 0.001 * hm_range))
+
+
+def slow_windup_spec(seed: int, *, rate_nm_s: tuple[float, float] = (5.0, 15.0),
+                     dynamic_nm: tuple[float, float] = (5.0, 25.0),
+                     low_mode_hz: float | None = None) -> RecordingSpec:
+    """An LCO-free :func:`draw_spec` whose wind-up takes the static hinge moment through
+    zero slowly (a rate drawn in ``rate_nm_s``), under a dynamic moment of ``dynamic_nm``
+    rms shared by the modes (the slow-crossing case of issue 11). ``low_mode_hz`` moves
+    the first mode there and gives it the whole dynamic moment, little of which a 1.5 Hz
+    smoothing then removes. The gauge has no zero error."""
+    spec = draw_spec(seed, lco=False)
+    rng = np.random.default_rng(seed + 777)
+    w = spec.windups[0]
+    rate = float(rng.uniform(*rate_nm_s))
+    per_g = math.copysign(rate * w.duration_s / (w.nz_end_g - w.nz_start_g),
+                          spec.hinge_nm_per_g)
+    dyn = float(rng.uniform(*dynamic_nm))
+    norm = math.sqrt(sum(m.hinge_nm ** 2 for m in spec.modes))
+    modes = tuple(_replace(m, hinge_nm=dyn * m.hinge_nm / norm) for m in spec.modes)
+    if low_mode_hz is not None:
+        modes = (_replace(modes[0], frequency_hz=low_mode_hz, hinge_nm=dyn), *modes[1:])
+    return _replace(spec, hinge_nm_per_g=per_g, modes=modes, hinge_offset_nm=0.0)

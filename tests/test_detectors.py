@@ -489,7 +489,8 @@ def test_zero_from_a_long_taxi_with_q_clamped_at_zero_in_any_blocking(flight_a):
 
 def test_live_hold_never_reports_stale_flight_values(flight_a):
     """Live pipeline (hold 0.5 s), flight data arriving 5 s late: a crossing either carries
-    the flight values of its own time or says it has none, never older ones."""
+    the flight values of its own time or says it has none, never older ones; its Nz is the
+    fit over the whole stretch (as in replay) or absent, never a fit on part of it."""
     sim, blocks = flight_a
     ref = kinds(Pipeline(sim.registry).run(blocks), "zero_crossing")
     live = kinds(Pipeline(sim.registry, max_hold_s=0.5).run(rechunk(blocks, 100, {"flight": 5.0})),
@@ -500,6 +501,8 @@ def test_live_hold_never_reports_stale_flight_values(flight_a):
         if "nz" in names:
             assert e.value("nz").value == pytest.approx(r.value("nz").value, abs=1e-9)
         else:
+            assert "[Nz not fitted: flight data late or missing]" in e.message
+        if "mach" not in names:
             assert "[no flight data at this time]" in e.message
 
 
