@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 from scipy.optimize import least_squares
 
 __all__ = ["Pole", "ssi_cov", "au_uncertainty", "AmbientFit", "fit_ambient_mode", "DecayFit",
@@ -265,6 +266,9 @@ class DecayFit:
     sigma_frequency_hz: float
     sigma_damping_ratio: float
     noise_rms: float
+    #: initial amplitude over the rms of the random response in the mode's band just
+    #: before the excitation, or over the fit's residual rms when larger
+    ambient_ratio: float = float("nan")
 
 
 def fit_decay(x: np.ndarray, fs: float, f_guess: float | None = None) -> DecayFit | None:
@@ -327,7 +331,8 @@ def fit_decay(x: np.ndarray, fs: float, f_guess: float | None = None) -> DecayFi
 
 
 def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None,
-                    noise: np.ndarray | None = None) -> list[DecayFit | None]:
+                    noise: np.ndarray | None = None,
+                    min_ambient_ratio: float = 10.0) -> list[DecayFit | None]:
     """Fit damped sines, one per mode and common to every channel, to a free decay.
 
     Variable projection: the frequencies and damping ratios are the nonlinear unknowns;
@@ -415,6 +420,18 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None,
                                                                             max(n // 2, 1))]
             per_amb = np.mean([np.mean(np.abs(np.fft.rfft(g, nfft, axis=0)) ** 2, axis=1) / n
                                for g in segs], axis=0)
+    band_rms = None
+    if per_amb is not None:
+        z_all = np.asarray(noise, dtype=float).reshape(len(noise), -1)
+        band_rms = []
+        for lo_k, hi_k in bands:
+            hi_k = min(hi_k, 0.45 * fs)
+            if not 0 < lo_k < hi_k:
+                band_rms.append(None)
+                continue
+            sos = signal.butter(4, (lo_k, hi_k), btype="bandpass", fs=fs, output="sos")
+            yb = signal.sosfiltfilt(sos, z_all - z_all.mean(axis=0), axis=0)
+            band_rms.append(np.sqrt(np.mean(yb ** 2, axis=0)))
     out: list[DecayFit | None] = []
     for k in range(m):
         f, z = res.x[2 * k], res.x[2 * k + 1]
@@ -429,9 +446,14 @@ def fit_decay_modes(x: np.ndarray, fs: float, guesses, bands_hz=None,
         sf = math.sqrt(max(cov[2 * k, 2 * k] * s2k, 0))
         sz = math.sqrt(max(cov[2 * k + 1, 2 * k + 1] * s2k, 0))
         j = int(np.argmax(amp))
-        out.append(None if on_limit or not res.success else
+        noise_j = math.sqrt(s2) * scale[j]
+        if band_rms is not None and band_rms[k] is not None and band_rms[k][j] > 0:
+            noise_j = max(noise_j, float(band_rms[k][j]))
+        ratio = float(amp[j] / noise_j) if noise_j > 0 else math.inf
+        buried = ratio < min_ambient_ratio
+        out.append(None if on_limit or not res.success or buried else
                    DecayFit(float(f), float(z), float(amp[j]), sf, sz,
-                            float(math.sqrt(s2) * scale[j])))
+                            float(math.sqrt(s2) * scale[j]), ratio))
     return out
 
 

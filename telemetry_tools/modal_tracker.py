@@ -583,7 +583,12 @@ class ModalTracker:
         sig = e.sigma_damping_ratio if math.isfinite(e.sigma_damping_ratio) else math.inf
         upper = e.damping_ratio + c.confidence_z * sig
         low = upper < c.min_damping
-        drop = math.isfinite(dz) and upper < (1 - c.damping_drop_limit) * base_z
+        # the baseline is an estimate too: the drop past the limit must stand out of both
+        # errors (for a configured baseline, of the estimate's alone)
+        k = 1 - c.damping_drop_limit
+        s_b = s_bz if math.isfinite(s_bz) else math.inf
+        drop = math.isfinite(dz) and \
+            k * base_z - e.damping_ratio > c.confidence_z * math.hypot(k * s_b, sig)
         if low and ("minimum", e.mode) not in tp.latched:
             tp.latched.add(("minimum", e.mode))
             events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.WARNING,

@@ -7,8 +7,8 @@ recording format (:class:`telemetry_tools.blocks.Block`, the channel registry).
 
 from .recording import (DEFAULT_NAMES, DETECTOR_BAND_HZ, LcoInsert, Mode, Rap, Recording,
                         RecordingSpec, Sweep, Truth, Turbulence, WindUp, draw_spec, generate,
-                        slow_windup_spec)
+                        modal_bands, slow_windup_spec)
 
 __all__ = ["DEFAULT_NAMES", "DETECTOR_BAND_HZ", "LcoInsert", "Mode", "Rap", "Recording",
            "RecordingSpec", "Sweep", "Truth", "Turbulence", "WindUp", "draw_spec", "generate",
-           "slow_windup_spec"]
+           "modal_bands", "slow_windup_spec"]

@@ -413,3 +413,20 @@ def slow_windup_spec(seed: int, *, rate_nm_s: tuple[float, float] = (5.0, 15.0),
     if low_mode_hz is not None:
         modes = (_replace(modes[0], frequency_hz=low_mode_hz, hinge_nm=dyn), *modes[1:])
     return _replace(spec, hinge_nm_per_g=per_g, modes=modes, hinge_offset_nm=0.0)
+
+
+def modal_bands(truth: Truth, width: float = 0.15) -> list[dict]:
+    """``[[modal.modes]]`` tables for a recording's modes, as an analyst would write them
+    from a ground vibration test: +-``width`` around each true frequency, split at the
+    geometric mean where two neighbours' bands would overlap; named ``m0``, ``m1``, ...
+    in frequency order."""
+    modes = sorted(truth.modes)
+    bands = []
+    for i, (f, _) in enumerate(modes):
+        lo, hi = (1 - width) * f, (1 + width) * f
+        if i and lo < (1 + width) * modes[i - 1][0]:
+            lo = math.sqrt(f * modes[i - 1][0])
+        if i + 1 < len(modes) and hi > (1 - width) * modes[i + 1][0]:
+            hi = math.sqrt(f * modes[i + 1][0])
+        bands.append({"name": f"m{i}", "f_lo_hz": float(lo), "f_hi_hz": float(hi)})
+    return bands

@@ -182,3 +182,38 @@ def test_decay_bound_in_turbulence_uses_the_ambient_level_before_the_rap():
     assert np.mean(np.abs(z - z0) <= 2 * s_amb) >= 0.88
     assert abs(np.mean(z) - z0) < 3 * spread / math.sqrt(len(z))
     assert np.max(np.abs(f / f0 - 1)) < 0.015
+
+
+def test_a_decay_that_does_not_stand_out_of_the_random_response_is_not_used():
+    """Issue 11, row 2: a "decay" window after a sweep that ended far above the mode holds
+    only the mode's random response, and a weak rap's decay (5x the ambient rms) is held up
+    by the random response under it; fitted as free decays they gave damping far below the
+    truth. Both are refused (None) against the ambient record before the excitation; a rap
+    at 20x is used, and its damping is within 2 sigma of the truth in >= 88 % of 60
+    seeded trials while the 5x rap's estimates would sit low."""
+    from telemetry_tools.modal_id import fit_decay_modes
+
+    rng = np.random.default_rng(77)
+    fs, f0, z0 = 100.0, 10.0, 0.025
+    w = 2 * math.pi * f0
+    t = np.arange(300) / fs
+    refused = used_ok = low_bias = 0
+    for _ in range(60):
+        y = ambient_acceleration(rng, [(f0, z0, 1.0)], 18.0, fs=fs)
+        kw = dict(bands_hz=[(7, 13)], noise=y[:1500, None])
+        phase = rng.uniform(0, 2 * math.pi)
+        rap = np.std(y) * np.exp(-z0 * w * t) * np.cos(w * math.sqrt(1 - z0 ** 2) * t + phase)
+        none = fit_decay_modes(y[1500:1800, None], fs, [(f0, 0.04)], **kw)[0]
+        weak = fit_decay_modes((y[1500:1800] + 5 * rap)[:, None], fs, [(f0, 0.04)], **kw)[0]
+        strong = fit_decay_modes((y[1500:1800] + 20 * rap)[:, None], fs, [(f0, 0.04)], **kw)[0]
+        refused += none is None and weak is None
+        used_ok += strong is not None and abs(strong.damping_ratio - z0) <= \
+            2 * strong.sigma_damping_ratio
+        free = fit_decay_modes((y[1500:1800] + 5 * rap)[:, None], fs, [(f0, 0.04)],
+                               min_ambient_ratio=0.0, **kw)[0]
+        low_bias += free is not None and free.damping_ratio < z0
+    assert refused == 60
+    assert used_ok >= 53
+    # why the weak ones are refused: they come out low (39 of 60 below the truth; an
+    # unbiased estimate would put 30 +- 4 there)
+    assert low_bias >= 37

@@ -131,8 +131,12 @@ def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbul
     and 9.2 % from test point 1 and loses 17, 49, 68 and 86 % of its damping (0.8 % at the
     last point). Against the flight baseline (test point 1): a frequency shift (limit 5 %)
     exactly at points 3-5, damping drops (limit 40 %) at points 4 and 5 at least and never
-    at 2; the minimum-damping warning (1 %) at the last point only. Within a point the
-    condition is held, and nothing is raised against the point's own baseline."""
+    at 2; the minimum-damping warning (1 %) never before the last point. At the last point
+    (0.78 %) no estimate's 95 % upper bound is below 1 %: the ambient ones are +-0.2-0.3 %,
+    and the decays that stand less than 10x out of the random response (one gave
+    0.36 +- 0.15 %, a decay held up by the turbulence under it) are not used (issue 11,
+    row 2), so the warning is not raised there either. Within a point the condition is
+    held, and nothing is raised against the point's own baseline."""
     sc, sim, _, p, events = turbulent
     truth = truth_modes(sc)
     f1, z1 = truth[0][1]
@@ -146,7 +150,7 @@ def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbul
     assert points("frequency_shift", "flight baseline") == {3, 4, 5}
     drops = points("damping_drop", "flight baseline")
     assert {4, 5} <= drops <= {3, 4, 5}
-    assert points("damping_drop", "below the minimum") == {5}
+    assert points("damping_drop", "below the minimum") <= {5}
     assert not [e for e in events if "test point's baseline" in e.message]
     # each raised once per point, baseline and mode
     keys = [(e.kind.value, e.message.split(",")[0], next(k for k, w in enumerate(windows)
@@ -275,3 +279,22 @@ def test_damping_alarms_need_the_confidence_bound_past_the_limit():
     assert len(msg) == 1 and "below the configured baseline 3.0 %" in msg[0]
     # 1.2 +- 0.5 %: bound 2.0 %: neither
     assert alarms(0.012, 0.005) == []
+
+
+@pytest.mark.parametrize("seed", [7, 9, 11])
+def test_no_damping_alarm_without_evidence_on_the_independent_family(seed):
+    """Issue 11, row 2, on recordings of the independent generator (testgen, modes of 1-5 %
+    in patchy turbulence, a sweep and a rap near the end): the decays after the sweep and
+    the rap stood 4-6x out of the random response and gave 0.5-1.4 % for true 1.3-4.8 %,
+    and a first ambient estimate taken as the baseline with no regard to its error made
+    "drops"; these seeds raised 1-2 damping alarms each. Now: none, and every estimate
+    used is ambient."""
+    from testgen import draw_spec, generate, modal_bands
+
+    rec = generate(draw_spec(seed, band_rms_g=0.3 if seed % 2 else None))
+    cfg = PipelineConfig(lco=None, modal=ModalTrackerConfig.from_dict(
+        {"modes": modal_bands(rec.truth), "channels": ["AZ_ELEV_TIP", "AZ_FUS_AFT"]}))
+    p = Pipeline(rec.registry, cfg)
+    events = p.run(rec.blocks)
+    assert not [e for e in events if e.kind.value == "damping_drop"]
+    assert p.modal.history and all(e.method == "ambient" for e in p.modal.history)
