@@ -31,6 +31,12 @@
    chatter case). Per pass: crossings found (one expected), Nz error against the truth and
    whether it lies within the stated 95 % interval, time error and its interval.
 
+6. **Modal on the independent family**: the same LCO-free testgen recordings with the modal
+   tracker configured from the recording's modes as an analyst would from a ground
+   vibration test (``testgen.modal_bands``: +-15 % bands): false damping alarms
+   (``damping_drop`` of any severity) per hour, and the share of ambient estimates whose
+   damping error is within 2 sigma (target >= 90 %).
+
 Targets (issue 4): zero false alarms over >= 10 h; every LCO >= 0.05 g detected; median
 delay <= 1.5 s at 5-15 Hz. Issue 11: the same on the independent family.
 """
@@ -341,6 +347,49 @@ def print_crossings(args) -> None:
               f"its interval {np.mean(t_in):.0%}")
 
 
+# -- 6. Modal on the independent family -------------------------------------------------------
+
+
+def independent_modal(hours: float, seed_base: int) -> dict:
+    from testgen import draw_spec, generate, modal_bands
+
+    flown, n, alarms, within, total, t_run = 0.0, 0, [], 0, 0, 0.0
+    while flown < hours * 3600:
+        seed = seed_base + n
+        rec = generate(draw_spec(seed, band_rms_g=0.3 if n % 2 else None))
+        cfg = PipelineConfig(lco=None, modal=ModalTrackerConfig.from_dict(
+            {"modes": modal_bands(rec.truth), "channels": ["AZ_ELEV_TIP", "AZ_FUS_AFT"]}))
+        p = Pipeline(rec.registry, cfg)
+        t0 = time.perf_counter()
+        ev = p.run(rec.blocks)
+        t_run += time.perf_counter() - t0
+        truth = sorted(rec.truth.modes)
+        for e in p.modal.history:
+            if e.method == "ambient":
+                z = truth[int(e.mode[1:])][1]
+                total += 1
+                within += abs(e.damping_ratio - z) <= 2 * e.sigma_damping_ratio
+        alarms += [(seed, e) for e in ev if e.kind.value == "damping_drop"]
+        flown += rec.spec.duration_s
+        n += 1
+    return {"recordings": n, "hours": flown / 3600, "alarms": alarms, "within": within,
+            "total": total, "detector_s": t_run}
+
+
+def print_independent_modal(args) -> None:
+    hours = args.modal_hours if args.modal_hours is not None else args.hours
+    r = independent_modal(hours, args.ind_seed_base)
+    tuned = args.ind_seed_base < 100_000
+    print(f"6. Modal on the independent family (seeds from {args.ind_seed_base}; "
+          f"{'among the seeds 0-29 the damping alarms were tuned on' if tuned else 'held out: the damping alarms were tuned on seeds 0-29'}): "
+          f"{r['recordings']} recordings, {r['hours']:.2f} h: {len(r['alarms'])} damping alarms "
+          f"(target 0); ambient damping within 2 sigma of the truth in "
+          f"{r['within']}/{r['total']} = {r['within'] / max(r['total'], 1):.1%} (target >= 90 %); "
+          f"tracker at {r['hours'] * 3600 / r['detector_s']:.0f}x real time")
+    for seed, e in r["alarms"][:6]:
+        print(f"     seed {seed} at {e.t_ns / 1e9:.1f} s: {e.message}")
+
+
 # -- 3. Modal set ---------------------------------------------------------------------------
 
 MODAL = {"modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 13.5},
@@ -447,6 +496,8 @@ def main(argv=None) -> None:
     ap.add_argument("--evidence", action="store_true",
                     help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
                          "bands and 6 coherence times of steadiness")
+    ap.add_argument("--modal-hours", type=float, default=None,
+                    help="hours of part 6 (modal on the independent family; default --hours)")
     ap.add_argument("--crossings", type=int, default=40,
                     help="recordings of part 5 (slow zero crossings), each way; 0: skip")
     args = ap.parse_args(argv)
@@ -456,6 +507,8 @@ def main(argv=None) -> None:
     if args.family in ("independent", "both"):
         if args.crossings:
             print_crossings(args)
+        if not args.no_modal:
+            print_independent_modal(args)
         print_independent(args, lco)
         if args.family == "independent":
             print(f"total {time.perf_counter() - t_all:.0f} s")

@@ -249,11 +249,34 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
             return None
     E, G = _whittle_grad(p, fk, response, n_par)
     W = G / E
-    cov = np.linalg.pinv(W @ W.T, rcond=1e-12)
+    cov = np.linalg.pinv(W @ W.T, rcond=1e-12) * _dispersion(Sk / E - 1.0)
     sf_au, sz_au = au_uncertainty(p[0], p[1], T)
     return AmbientFit(float(p[0]), float(p[1]), float(math.exp(p[2])), float(math.exp(p[3])),
                       float(math.sqrt(max(cov[0, 0], 0))), float(math.sqrt(max(cov[1, 1], 0))),
                       sf_au, sz_au, T, (float(fk[0]), float(fk[-1])))
+
+
+def _dispersion(r: np.ndarray, max_lag: int = 5) -> float:
+    """Quasi-likelihood dispersion of the Whittle residuals ``S/E - 1``: 1 when the FFT
+    ordinates are independent exponentials, as for stationary forcing. Forcing whose
+    intensity drifts within the window (patchy turbulence) spreads each ordinate's power
+    into its neighbours and fattens their tail; the Fisher information then overstates the
+    precision by the residuals' variance times their correlation length across bins.
+    Never below 1 (the model's own value)."""
+    n = len(r)
+    if n < 8:
+        return 1.0
+    var = float(np.mean(r * r))
+    rc = r - r.mean()
+    v = float(rc @ rc)
+    tau = 1.0
+    if v > 0:
+        for k in range(1, min(max_lag, n // 4) + 1):
+            rho = float(rc[k:] @ rc[:-k]) / v
+            if rho <= 0:
+                break
+            tau += 2.0 * rho
+    return max(1.0, var * tau)
 
 
 @dataclass(frozen=True)

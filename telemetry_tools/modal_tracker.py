@@ -205,6 +205,7 @@ class _TestPoint:
     ambient_margin: tuple | None = None             # the latest ambient window's
     baseline: dict = field(default_factory=dict)    # mode -> ModalEstimate
     latched: set = field(default_factory=set)       # (event kind, mode) raised here
+    low_since: dict = field(default_factory=dict)   # mode -> first t_ns its bound was low
 
 
 class ModalTracker:
@@ -547,12 +548,16 @@ class ModalTracker:
             base_z = m.baseline_damping if m.baseline_damping is not None else math.nan
             return self._compare(tp, e, base_f, base_z, 0.0, 0.0, "the configured baseline",
                                  "config")
+        # the point's baseline: its most certain estimate before this one (the first may
+        # be a poor one; a later, sharper one replaces it once compared)
         base = tp.baseline.get(e.mode)
         if base is None:
             tp.baseline[e.mode] = base = e
         events = self._compare(tp, e, base.frequency_hz, base.damping_ratio,
                                base.sigma_frequency_hz, base.sigma_damping_ratio,
                                "the test point's baseline", "point")
+        if e.sigma_damping_ratio < base.sigma_damping_ratio:
+            tp.baseline[e.mode] = e
         fb = self._flight_base.get(e.mode)
         if fb is not None and fb.test_point != tp.index:
             events += self._compare(tp, e, fb.frequency_hz, fb.damping_ratio,
@@ -582,13 +587,15 @@ class ModalTracker:
         dz = base_z - e.damping_ratio
         sig = e.sigma_damping_ratio if math.isfinite(e.sigma_damping_ratio) else math.inf
         upper = e.damping_ratio + c.confidence_z * sig
-        low = upper < c.min_damping
+        low = self._low_on_two_windows(tp, e, upper < c.min_damping)
         # the baseline is an estimate too: the drop past the limit must stand out of both
         # errors (for a configured baseline, of the estimate's alone)
         k = 1 - c.damping_drop_limit
         s_b = s_bz if math.isfinite(s_bz) else math.inf
-        drop = math.isfinite(dz) and \
-            k * base_z - e.damping_ratio > c.confidence_z * math.hypot(k * s_b, sig)
+        # (and a baseline too uncertain to measure such a drop is none: its sigma must be
+        # under half the drop limit)
+        drop = (math.isfinite(dz) and s_b <= 0.5 * c.damping_drop_limit * base_z
+                and k * base_z - e.damping_ratio > c.confidence_z * math.hypot(k * s_b, sig))
         if low and ("minimum", e.mode) not in tp.latched:
             tp.latched.add(("minimum", e.mode))
             events.append(Event(EventKind.DAMPING_DROP, e.t_ns, self.name, Severity.WARNING,
@@ -602,6 +609,19 @@ class ModalTracker:
                                 f"{100 * dz / base_z:.0f} % below {what} {100 * base_z:.1f} %",
                                 values=vals))
         return events
+
+    def _low_on_two_windows(self, tp: _TestPoint, e: ModalEstimate, low: bool) -> bool:
+        """The minimum-damping WARNING needs two ambient windows that share no data (the
+        first low estimate of the point and one a window later) with the bound below the
+        minimum: estimates come every ``update_s`` from overlapping windows, so at a true
+        damping just above the limit a single 95 % bound below it is expected every few
+        minutes. A decay is one independent estimate and counts at once."""
+        if not low:
+            return False
+        if e.method != "ambient":
+            return True
+        t0 = tp.low_since.setdefault(e.mode, e.t_ns)
+        return e.t_ns - t0 >= self.config.window_s * 1e9
 
     def _close_test_point(self) -> Event | None:
         """The flutter margin of the test point just completed, and its trend."""

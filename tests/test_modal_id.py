@@ -217,3 +217,39 @@ def test_a_decay_that_does_not_stand_out_of_the_random_response_is_not_used():
     # why the weak ones are refused: they come out low (39 of 60 below the truth; an
     # unbiased estimate would put 30 +- 4 there)
     assert low_bias >= 37
+
+
+def test_ambient_sigma_holds_under_patchy_forcing():
+    """Issue 11: forcing whose intensity drifts within the 30 s window (log-normal, 0.7 in
+    log, correlated over 4 s, as patchy turbulence) spreads each FFT ordinate's power into
+    its neighbours; the Fisher information of the Whittle fit then overstated the
+    precision. With the quasi-likelihood dispersion of the residuals, the damping of 80
+    seeded windows is within 2 sigma of the truth in >= 88 % of them; under stationary
+    forcing the dispersion stays near 1 (the stated sigma is not inflated)."""
+    from telemetry_tools.modal_id import _dispersion, fit_ambient_mode
+
+    rng = np.random.default_rng(606)
+    fs, f0, z0, T = 100.0, 10.0, 0.02, 30.0
+    hits, n_fit, disp = 0, 0, []
+    for _ in range(80):
+        n_hi = int(T * 1000) + 4000
+        slow = signal.lfilter([1 - math.exp(-1 / 4000.0)], [1, -math.exp(-1 / 4000.0)],
+                              rng.standard_normal(n_hi))
+        slow *= 0.7 / np.std(slow)
+        w = 2 * math.pi * f0
+        A = np.array([[0.0, 1.0], [-w * w, -2 * z0 * w]])
+        sysd = signal.cont2discrete((A, np.array([[0.0], [1.0]]),
+                                     np.array([[-w * w, -2 * z0 * w]]), np.array([[1.0]])),
+                                    1e-3, method="zoh")
+        b, a = signal.ss2tf(*sysd[:4])
+        y = signal.lfilter(b[0], a, rng.standard_normal(n_hi) * np.exp(slow))
+        y = signal.decimate(y[4000:], 10, ftype="fir", zero_phase=True)
+        fit = fit_ambient_mode(y, fs, f0 * 1.02, 0.03, band_hz=(7, 13))
+        if fit is None:
+            continue
+        n_fit += 1
+        hits += abs(fit.damping_ratio - z0) <= 2 * fit.sigma_damping_ratio
+    assert n_fit >= 75 and hits / n_fit >= 0.88
+    for _ in range(20):
+        disp.append(_dispersion(rng.exponential(1.0, 200) - 1.0))
+    assert np.median(disp) < 1.25

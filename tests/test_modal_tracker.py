@@ -281,14 +281,15 @@ def test_damping_alarms_need_the_confidence_bound_past_the_limit():
     assert alarms(0.012, 0.005) == []
 
 
-@pytest.mark.parametrize("seed", [7, 9, 11])
+@pytest.mark.parametrize("seed", [2, 7, 9, 11, 20, 27])
 def test_no_damping_alarm_without_evidence_on_the_independent_family(seed):
     """Issue 11, row 2, on recordings of the independent generator (testgen, modes of 1-5 %
-    in patchy turbulence, a sweep and a rap near the end): the decays after the sweep and
-    the rap stood 4-6x out of the random response and gave 0.5-1.4 % for true 1.3-4.8 %,
-    and a first ambient estimate taken as the baseline with no regard to its error made
-    "drops"; these seeds raised 1-2 damping alarms each. Now: none, and every estimate
-    used is ambient."""
+    in patchy turbulence, a sweep and a rap near the end), which raised 1-2 damping alarms
+    each: the decays after the sweep and the rap stood 4-6x out of the random response and
+    gave 0.5-1.4 % for true 1.3-4.8 % (7, 9, 11); a first ambient estimate of +-3 % taken
+    as the baseline made a "drop" (20); at a true 1.1-1.4 % one estimate in a run of
+    overlapping windows had its 95 % bound under 1 % (2, 20, 27). Now: none, and every
+    estimate used is ambient."""
     from testgen import draw_spec, generate, modal_bands
 
     rec = generate(draw_spec(seed, band_rms_g=0.3 if seed % 2 else None))
