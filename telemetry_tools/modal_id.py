@@ -266,14 +266,20 @@ def _dispersion(r: np.ndarray, max_lag: int = 5) -> float:
     n = len(r)
     if n < 8:
         return 1.0
+    # Each factor counts only beyond one standard error of its value under the model
+    # (sqrt(8 / n) for the sample variance of Exp(1) - 1, 1 / sqrt(n) for a lag
+    # correlation): summing that noise inflated a stationary fit's sigma by ~25 % (the
+    # test of Au's law in tests/test_modal_id.py).
     var = float(np.mean(r * r))
+    if var < 1.0 + math.sqrt(8.0 / n):
+        var = 1.0
     rc = r - r.mean()
     v = float(rc @ rc)
     tau = 1.0
     if v > 0:
         for k in range(1, min(max_lag, n // 4) + 1):
             rho = float(rc[k:] @ rc[:-k]) / v
-            if rho <= 0:
+            if rho <= 1.0 / math.sqrt(n):
                 break
             tau += 2.0 * rho
     return max(1.0, var * tau)
