@@ -30,6 +30,7 @@ zero.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -208,6 +209,32 @@ class _TestPoint:
     low_since: dict = field(default_factory=dict)   # mode -> first t_ns its bound was low
 
 
+#: A second pole in a band is a second mode when it has this share of the strongest's
+#: spectral power and lies this many half-power half-widths away from it.
+SECOND_MODE_POWER = 0.1
+SECOND_MODE_SEPARATION = 4.0
+
+
+def _distinct_peaks(cand, spec: np.ndarray, f: np.ndarray, j: int) -> list[tuple[float, float]]:
+    """Up to two (frequency, damping) starting points of distinct modes among the band's
+    stable poles, strongest first: a weaker pole is kept when it is a real peak
+    (``SECOND_MODE_POWER`` of the strongest) and separate (``SECOND_MODE_SEPARATION``
+    half-widths from it, so the two can be fitted apart)."""
+    power = [float(spec[np.argmin(np.abs(f - p.frequency_hz)), j]) for p in cand]
+    order = sorted(range(len(cand)), key=lambda i: -power[i])
+    top = cand[order[0]]
+    kept = [top]
+    for i in order[1:]:
+        p = cand[i]
+        width = max(p.damping_ratio * p.frequency_hz, top.damping_ratio * top.frequency_hz,
+                    0.01 * top.frequency_hz)
+        if (power[i] >= SECOND_MODE_POWER * power[order[0]]
+                and abs(p.frequency_hz - top.frequency_hz) > SECOND_MODE_SEPARATION * width):
+            kept.append(p)
+            break
+    return [(p.frequency_hz, p.damping_ratio) for p in kept]
+
+
 class ModalTracker:
     """See module docstring. Estimates are read through :attr:`estimates`,
     :attr:`history` and :attr:`flutter_margins`."""
@@ -241,6 +268,7 @@ class ModalTracker:
         self._tp: _TestPoint | None = None
         self._n_tp = 0
         self._latest: dict[str, ModalEstimate] = {}
+        self._tracks: dict[str, dict[str, float]] = {}  # band -> track name -> latest Hz
         self._flight_base: dict[str, ModalEstimate] = {}  # best of the first test point
         self._history: deque = deque(maxlen=2000)
         self._margins: deque = deque(maxlen=50)
@@ -432,25 +460,60 @@ class ModalTracker:
             if not m.ambient:
                 continue
             inband = (f >= m.f_lo_hz) & (f <= m.f_hi_hz)
-            j = int(np.argmax(spec[inband].sum(axis=0)))  # the channel where it is strongest
+            j_band = int(np.argmax(spec[inband].sum(axis=0)))  # where the band is strongest
             cand = [p for p in poles if m.f_lo_hz <= p.frequency_hz <= m.f_hi_hz]
-            if cand:
-                p = max(cand, key=lambda p: spec[np.argmin(np.abs(f - p.frequency_hz)), j])
-                fg, zg = p.frequency_hz, p.damping_ratio
-            else:
-                fg, zg = float(f[inband][np.argmax(spec[inband, j])]), 0.05
-            fit = fit_ambient_mode(y[:, j], c.rate_hz, fg, zg, band_hz=(m.f_lo_hz, m.f_hi_hz),
-                                   kappa=c.band_kappa, coloured=c.coloured_forcing)
-            edge = 0.02 * (m.f_hi_hz - m.f_lo_hz)
-            if fit is None or not m.f_lo_hz + edge <= fit.frequency_hz <= m.f_hi_hz - edge:
-                continue  # on the band's edge: a neighbour's skirt, not this mode
-            found.append(ModalEstimate(m.name, t1, "ambient", fit.frequency_hz,
-                                       fit.damping_ratio, fit.sigma_frequency_hz,
-                                       fit.sigma_damping_ratio, self._chans[j], c.window_s,
-                                       sigma_frequency_au_hz=fit.sigma_frequency_au_hz,
-                                       sigma_damping_au=fit.sigma_damping_au))
+            peaks = _distinct_peaks(cand, spec, f, j_band) if cand else \
+                [(float(f[inband][np.argmax(spec[inband, j_band])]), 0.05)]
+            # each peak is fitted in its share of the band (split at the geometric mean)
+            edges = [m.f_lo_hz] + [math.sqrt(a[0] * b[0]) for a, b in zip(peaks, peaks[1:])] \
+                + [m.f_hi_hz]
+            fits = []
+            for (fg, zg), lo, hi in zip(peaks, edges, edges[1:]):
+                k = np.argmin(np.abs(f - fg))
+                j = int(np.argmax(spec[k])) if len(peaks) > 1 else j_band
+                fit = fit_ambient_mode(y[:, j], c.rate_hz, fg, zg, band_hz=(lo, hi),
+                                       kappa=c.band_kappa, coloured=c.coloured_forcing)
+                edge = 0.02 * (hi - lo)
+                if fit is None or not lo + edge <= fit.frequency_hz <= hi - edge:
+                    continue  # on its band's edge: a neighbour's skirt, not a mode
+                if not fit.sigma_damping_ratio < fit.damping_ratio:
+                    continue  # damping unknown to within itself: no mode was resolved
+                fits.append((fit, j))
+            for name, fit in self._associate(m.name, [ft for ft, _ in fits]).items():
+                j = next(jj for ft, jj in fits if ft is fit)
+                found.append(ModalEstimate(name, t1, "ambient", fit.frequency_hz,
+                                           fit.damping_ratio, fit.sigma_frequency_hz,
+                                           fit.sigma_damping_ratio, self._chans[j], c.window_s,
+                                           sigma_frequency_au_hz=fit.sigma_frequency_au_hz,
+                                           sigma_damping_au=fit.sigma_damping_au))
         if found:
             self._book(found, t0, t1)
+
+    def _associate(self, mode: str, fits: list) -> dict:
+        """Track names for this window's fits of one band: ``mode`` and, once two distinct
+        modes have been seen in the band at once, ``mode#2``. Each track follows its own
+        mode by frequency continuity (the assignment nearest in relative frequency to the
+        tracks' latest values), so the named track never jumps to a neighbour because the
+        neighbour happened to be the stronger in this window."""
+        tracks = self._tracks.setdefault(mode, {})
+        if not fits:
+            return {}
+        names = [mode, f"{mode}#2"][: max(len(tracks), len(fits))]
+        if not tracks:
+            # the first sight: the strongest (first listed) is the named mode
+            out = dict(zip(names, fits))
+        else:
+            best, out = math.inf, {}
+            for perm in itertools.permutations(names, len(fits)):
+                if len(fits) == 1 and perm[0] not in tracks:
+                    continue  # a lone mode goes to a known track
+                cost = sum(abs(math.log(ft.frequency_hz / tracks[n])) if n in tracks else 0.5
+                           for n, ft in zip(perm, fits))
+                if cost < best:
+                    best, out = cost, dict(zip(perm, fits))
+        for n, ft in out.items():
+            tracks[n] = ft.frequency_hz
+        return out
 
     def _decay(self, a: int, b: int, t0: int, t1: int) -> None:
         c = self.config
@@ -542,8 +605,10 @@ class ModalTracker:
                      f"({e.method}, test point {e.test_point})", values=vals)
 
     def _check(self, tp: _TestPoint, e: ModalEstimate) -> list[Event]:
-        m = next(m for m in self.config.modes if m.name == e.mode)
-        if m.baseline_frequency_hz is not None or m.baseline_damping is not None:
+        # (a second track of a band, "name#2", has no configured baseline)
+        m = next((m for m in self.config.modes if m.name == e.mode), None)
+        if m is not None and (m.baseline_frequency_hz is not None
+                              or m.baseline_damping is not None):
             base_f = m.baseline_frequency_hz if m.baseline_frequency_hz is not None else math.nan
             base_z = m.baseline_damping if m.baseline_damping is not None else math.nan
             return self._compare(tp, e, base_f, base_z, 0.0, 0.0, "the configured baseline",

@@ -299,3 +299,32 @@ def test_no_damping_alarm_without_evidence_on_the_independent_family(seed):
     events = p.run(rec.blocks)
     assert not [e for e in events if e.kind.value == "damping_drop"]
     assert p.modal.history and all(e.method == "ambient" for e in p.modal.history)
+
+
+def test_two_modes_in_one_band_are_two_tracks_not_a_jump():
+    """Issue 11, row 7: a band (13.5-30 Hz) holding two modes of similar strength (17 and
+    24 Hz, testgen, patchy turbulence) gave one track that jumped between them, whichever
+    was the stronger in the window, and raised "+44 % frequency shift". Now the named track
+    follows one mode, the other is reported as a second track "rotation#2", and nothing is
+    raised."""
+    from testgen import Mode, draw_spec, generate
+
+    modes = (Mode(17.0, 0.02, surface_g=0.15, airframe_g=0.1, hinge_nm=5.0,
+                  position_deg=0.01, command_g_per_deg=0.01),
+             Mode(24.0, 0.025, surface_g=0.15, airframe_g=0.1, hinge_nm=5.0,
+                  position_deg=0.01, command_g_per_deg=0.01))
+    rec = generate(replace(draw_spec(1), modes=modes, sweeps=(), raps=(), duration_s=150.0))
+    cfg = PipelineConfig(lco=None, modal=ModalTrackerConfig.from_dict(
+        {"modes": [{"name": "rotation", "f_lo_hz": 13.5, "f_hi_hz": 30.0}],
+         "channels": ["AZ_ELEV_TIP", "AZ_FUS_AFT"]}))
+    p = Pipeline(rec.registry, cfg)
+    events = p.run(rec.blocks)
+    tracks: dict[str, list[float]] = {}
+    for e in p.modal.history:
+        tracks.setdefault(e.mode, []).append(e.frequency_hz)
+    assert set(tracks) == {"rotation", "rotation#2"}
+    near = {name: {round(min((17.0, 24.0), key=lambda f0: abs(f0 - f))) for f in fs}
+            for name, fs in tracks.items()}
+    assert near["rotation"] != near["rotation#2"] and all(len(v) == 1 for v in near.values())
+    assert min(len(v) for v in tracks.values()) >= 20
+    assert not [e for e in events if e.kind.value in ("frequency_shift", "damping_drop")]
