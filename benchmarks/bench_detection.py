@@ -47,6 +47,7 @@ import argparse
 import math
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -57,6 +58,7 @@ from simulator.flutter import modal_eigs
 from telemetry_tools.modal_id import fit_ambient_mode, ssi_cov
 from telemetry_tools.lco_detector import LcoConfig
 from telemetry_tools.modal_tracker import ModalTrackerConfig
+from telemetry_tools.events import Severity
 from telemetry_tools.pipeline import Pipeline, PipelineConfig
 
 
@@ -80,21 +82,60 @@ def drop_blocks(blocks, fraction, seed):
 
 # -- 1. LCO-free set ------------------------------------------------------------------------
 
-def lco_free(hours: float, lco: LcoConfig, seed_base: int = 1000) -> dict:
+def widened_scenario(n: int, seed: int):
+    """Scenario (a) widened the way issue 11 asks (the independent family's ranges): every
+    other flight in patchy turbulence (log-normal intensity, 0.3-0.7 in log, patches of
+    4-15 s), the bending mode at 9-13 Hz with 1-3 % structural damping, the hinge moment's
+    range scaled by 0.1-1 (down to a few hundred N·m), every other flight with no ground
+    run. Drawn from ``seed``; flight ``n`` cycles the turbulence level as before."""
+    import re
+
+    from simulator import parse_scenario
+
+    rng = np.random.default_rng([seed, 11])
+    text = (Path(__file__).resolve().parents[1] / "simulator" / "scenarios" /
+            "ht_clearance_lco_free.toml").read_text(encoding="utf-8")
+    sigma = (0.3, 0.6, 1.0, 1.5, 2.0)[n % 5]
+    patchy = n % 2 == 1
+    subs = {r"^damping_bending = .*$": f"damping_bending = {rng.uniform(0.01, 0.03):.4f}",
+            r"^bending_hz = .*$": f"bending_hz = {rng.uniform(9.0, 13.0):.3f}",
+            r"^ch_per_cl = .*$": f"ch_per_cl = {-0.15 * 10 ** rng.uniform(-1, 0):.5f}",
+            r"^ground_s = .*$": f"ground_s = {5.0 if n % 4 < 2 else 0.0}",
+            r"^seed = .*$": f"seed = {seed}",
+            r"^sigma_mps = .*$": f"sigma_mps = {sigma}"
+            + (f"\npatch_sigma_log = {rng.uniform(0.3, 0.7):.3f}\n"
+               f"patch_time_s = {rng.uniform(4, 15):.2f}" if patchy else "")}
+    for pat, rep in subs.items():
+        text, k = re.subn(pat, rep, text, count=1, flags=re.M)
+        if k != 1:
+            raise RuntimeError(f"widened_scenario: {pat!r} not found in scenario (a)")
+    return parse_scenario(text, f"widened:{seed}")
+
+
+MODAL_A = {"modes": [{"name": "bending", "f_lo_hz": 7.0, "f_hi_hz": 15.0}],
+           "channels": ["accel_surface_tip_g", "accel_surface_root_g"]}
+
+
+def lco_free(hours: float, lco: LcoConfig, seed_base: int = 1000, widened: bool = False
+             ) -> dict:
     base = load_scenario("ht_clearance_lco_free")
     sigmas = (0.3, 0.6, 1.0, 1.5, 2.0)
-    flown_s, alarms, n, t_run = 0.0, [], 0, 0.0
+    flown_s, alarms, n, t_run, damping = 0.0, [], 0, 0.0, []
+    modal = ModalTrackerConfig.from_dict(MODAL_A) if widened else None
     while flown_s < hours * 3600:
-        sc = replace(base, seed=seed_base + n, turbulence_sigma_mps=sigmas[n % len(sigmas)])
+        sc = widened_scenario(n, seed_base + n) if widened else \
+            replace(base, seed=seed_base + n, turbulence_sigma_mps=sigmas[n % len(sigmas)])
         sim = FlightSimulator(sc)
         blocks = sim.run()
         t0 = time.perf_counter()
-        events = Pipeline(sim.registry, PipelineConfig(lco=lco)).run(blocks)
+        events = Pipeline(sim.registry, PipelineConfig(lco=lco, modal=modal)).run(blocks)
         t_run += time.perf_counter() - t0
         flown_s += (blocks[-1].end_ns - blocks[0].t0_ns) / 1e9
         alarms += [(n, e) for e in events if e.kind.value == "lco_onset"]
+        damping += [(n, e) for e in events if e.kind.value == "damping_drop"]
         n += 1
-    return {"flights": n, "hours": flown_s / 3600, "alarms": alarms, "detector_s": t_run}
+    return {"flights": n, "hours": flown_s / 3600, "alarms": alarms, "detector_s": t_run,
+            "damping": damping}
 
 
 # -- 2. LCO set -----------------------------------------------------------------------------
@@ -498,6 +539,8 @@ def main(argv=None) -> None:
     ap.add_argument("--evidence", action="store_true",
                     help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
                          "bands and 6 coherence times of steadiness")
+    ap.add_argument("--widened-hours", type=float, default=0.0,
+                    help="hours of part 1w (scenario (a) widened as issue 11 asks; 0: skip)")
     ap.add_argument("--modal-hours", type=float, default=None,
                     help="hours of part 6 (modal on the independent family; default --hours)")
     ap.add_argument("--crossings", type=int, default=40,
@@ -523,6 +566,20 @@ def main(argv=None) -> None:
           f"{fa['hours'] * 3600 / fa['detector_s']:.0f}x real time")
     for n, e in fa["alarms"][:5]:
         print(f"     flight {n}: {e.message}")
+    if args.widened_hours:
+        fw = lco_free(args.widened_hours, lco, args.seed_base + 50_000, widened=True)
+        print(f"1w. LCO-free, scenario (a) widened (patchy turbulence on every other flight, "
+              f"bending 9-13 Hz at 1-3 % structural damping, hinge-moment range x0.1-1, no "
+              f"ground run on half; modal tracker on the bending mode): {fw['flights']} "
+              f"flights, {fw['hours']:.2f} h: {len(fw['alarms'])} false LCO alarms = "
+              f"{len(fw['alarms']) / fw['hours']:.3f} per hour; damping: "
+              f"{sum(e.severity == Severity.WARNING for _, e in fw['damping'])} minimum-damping "
+              f"WARNINGs (target 0), "
+              f"{sum(e.severity != Severity.WARNING for _, e in fw['damping'])} drop CAUTIONs "
+              f"(against the first test point: scenario (a)'s three points differ in Mach and "
+              f"altitude, so its aerodynamic damping does too; not scored as false)")
+        for n, e in (fw["alarms"][:4] + fw["damping"][:4]):
+            print(f"     flight {n}: {e.message}")
 
     if args.only_free:
         print(f"total {time.perf_counter() - t_all:.0f} s")

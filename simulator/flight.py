@@ -268,13 +268,30 @@ class DrydenGust:
     ``(1 + sqrt(3) L s / V) / (1 + L s / V)^2``, discretised exactly (ZOH), driven by white
     noise and scaled so that the gust has standard deviation ``sigma_mps``.
 
+    Patchy turbulence (``patch_sigma_log`` > 0): the driving noise is multiplied by a
+    log-normal intensity ``exp(s u - s^2)``, ``u`` a unit first-order process of time
+    constant ``patch_time_s`` (from its own generator ``rng_patch``), so the gust's
+    intensity drifts along the flight with a mean square of ``sigma_mps^2``. Off by
+    default (and then bit for bit the plain gust).
+
     Stateful across calls (filter state kept), deterministic for a given generator.
     """
 
-    def __init__(self, sigma_mps: float, length_m: float, h: float, rng: np.random.Generator):
+    def __init__(self, sigma_mps: float, length_m: float, h: float, rng: np.random.Generator,
+                 patch_sigma_log: float = 0.0, patch_time_s: float = 10.0,
+                 rng_patch: np.random.Generator | None = None):
         if sigma_mps < 0 or not length_m > 0:
             raise ValueError(f"turbulence sigma_mps={sigma_mps} must be >= 0 and length_m="
                              f"{length_m} > 0")
+        if patch_sigma_log < 0 or not patch_time_s > 0:
+            raise ValueError(f"turbulence patch_sigma_log={patch_sigma_log} must be >= 0 and "
+                             f"patch_time_s={patch_time_s} > 0")
+        if patch_sigma_log > 0 and rng_patch is None:
+            raise ValueError("patchy turbulence needs its own generator (rng_patch)")
+        self.patch_sigma_log = float(patch_sigma_log)
+        self.patch_time_s = float(patch_time_s)
+        self.rng_patch = rng_patch
+        self._u = None  # filter state of the intensity process
         self.sigma = sigma_mps
         self.L = length_m
         self.decimate = max(1, int(round(2e-3 / h)))  # filter at about 500 Hz
@@ -320,6 +337,8 @@ class DrydenGust:
         if need > self._n_coarse:
             m = need - self._n_coarse
             w = self.rng.standard_normal(m) / math.sqrt(self.h * k)
+            if self.patch_sigma_log > 0:
+                w = w * self._intensity(m)
             yc, self._zi = signal.lfilter(self._b, self._a, w, zi=self._zi)
             self._tail = np.concatenate([self._tail, yc])
             self._n_coarse = need
@@ -330,3 +349,14 @@ class DrydenGust:
         keep_from = (self._pos // k) - j0
         self._tail = self._tail[max(0, keep_from):]
         return out
+
+    def _intensity(self, m: int) -> np.ndarray:
+        """Next ``m`` values of the log-normal intensity (one per coarse step): amplitude
+        ``exp(s u - s^2)`` has mean square 1, so the gust keeps ``sigma_mps`` on average."""
+        a = math.exp(-self.h * self.decimate / self.patch_time_s)
+        if self._u is None:  # drawn first, so the draws do not depend on the call sizes
+            self._u = a * np.array([self.rng_patch.standard_normal()])  # filter state
+        e = self.rng_patch.standard_normal(m) * math.sqrt(1 - a * a)
+        u, self._u = signal.lfilter([1.0], [1.0, -a], e, zi=self._u)
+        s = self.patch_sigma_log
+        return np.exp(s * u - s * s)

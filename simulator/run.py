@@ -274,7 +274,11 @@ class FlightSimulator:
                 "accelerometers": [asdict(a) for a in s.accelerometers],
                 "hinge_moment": asdict(s.hinge) if s.hinge else None,
                 "turbulence": {"sigma_mps": s.turbulence_sigma_mps,
-                               "length_m": s.turbulence_length_m},
+                               "length_m": s.turbulence_length_m,
+                               # (only when on: plain-gust truth records are unchanged)
+                               **({"patch_sigma_log": s.turbulence_patch_sigma_log,
+                                   "patch_time_s": s.turbulence_patch_time_s}
+                                  if s.turbulence_patch_sigma_log > 0 else {})},
                 "compressibility": s.compressibility,
                 "aircraft": asdict(s.aircraft) if s.aircraft else None,
                 "position_sensor": asdict(s.position),
@@ -350,9 +354,11 @@ class FlightSimulator:
         # Re-discretise when airspeed or density moved by 1 % (the aerodynamic matrices by
         # about 2 %); a crossing is located to h / 2**18 (1 ns at 4 kHz).
         it = Integrator(model, h, rel_tol=1e-2, levels=18)
-        seeds = np.random.SeedSequence([s.seed, 2]).spawn(3)
-        rng_turb, rng_sens, rng_fl = (np.random.default_rng(x) for x in seeds)
-        gust = DrydenGust(s.turbulence_sigma_mps, s.turbulence_length_m, h, rng_turb)
+        # (a fourth stream for the turbulence patches: the first three are as they were)
+        seeds = np.random.SeedSequence([s.seed, 2]).spawn(4)
+        rng_turb, rng_sens, rng_fl, rng_patch = (np.random.default_rng(x) for x in seeds)
+        gust = DrydenGust(s.turbulence_sigma_mps, s.turbulence_length_m, h, rng_turb,
+                          s.turbulence_patch_sigma_log, s.turbulence_patch_time_s, rng_patch)
         n_fast = len(self.fast_channels)
         # Every fast channel, the FCS command included, passes the same anti-alias filter:
         # command-to-response transfer functions then carry no relative filter delay.

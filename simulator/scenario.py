@@ -152,6 +152,8 @@ SCHEMA = {
     "turbulence": T(fields={
         "sigma_mps": F(float, default=0.0, **NONNEG, unit="m/s"),
         "length_m": F(float, default=533.0, **POS, unit="m"),
+        "patch_sigma_log": F(float, default=0.0, min=0.0, max=2.0),
+        "patch_time_s": F(float, default=10.0, **POS, unit="s"),
     }),
     "test_points": T(required=True, many=True, min_items=1, fields={
         "name": F(str, default=""),
@@ -212,6 +214,9 @@ class Scenario:
     turbulence_length_m: float
     test_points: tuple[TestPoint, ...]
     doc: dict = field(repr=False, compare=False, default_factory=dict)
+    #: patchy turbulence (see simulator.flight.DrydenGust): 0 is the plain Dryden gust
+    turbulence_patch_sigma_log: float = 0.0
+    turbulence_patch_time_s: float = 10.0
 
     @property
     def model(self) -> AeroelasticModel:
@@ -397,6 +402,8 @@ def parse_scenario(text: str, file: str = "<string>") -> Scenario:
         elements=elements, actuator=actuator, strain_gauge=sg, accelerometers=accels,
         position=pos, turbulence_sigma_mps=doc["turbulence"]["sigma_mps"],
         turbulence_length_m=doc["turbulence"]["length_m"], test_points=tps, doc=doc,
+        turbulence_patch_sigma_log=doc["turbulence"]["patch_sigma_log"],
+        turbulence_patch_time_s=doc["turbulence"]["patch_time_s"],
     )
     _check_rates(scen, file)
     return scen

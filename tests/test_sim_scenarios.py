@@ -162,6 +162,29 @@ def test_dryden_turbulence_intensity_and_spectrum():
     assert np.std(np.log(ratio)) < 0.25  # flat within the estimate's scatter
 
 
+def test_patchy_turbulence_keeps_its_mean_square_and_drifts_in_intensity():
+    """Issue 11: patchy turbulence (intensity log-normal, 0.6 in log, over 8 s) keeps the
+    gust's mean square (the intensity's mean square is 1 by construction: within 10 % over
+    40 min), makes the 5 s rms vary much more than the plain Dryden gust's, does not depend
+    on how the samples are requested, and, switched off, is the plain gust bit for bit."""
+    h, V, L = 1 / 1000, 200.0, 533.0
+    plain = DrydenGust(1.0, L, h, np.random.default_rng(5)).sample(2_400_000, V)
+    off = DrydenGust(1.0, L, h, np.random.default_rng(5), 0.0, 8.0,
+                     np.random.default_rng(6)).sample(2_400_000, V)
+    assert np.array_equal(plain, off)
+    patchy = DrydenGust(1.0, L, h, np.random.default_rng(5), 0.6, 8.0,
+                        np.random.default_rng(6)).sample(2_400_000, V)
+    assert abs(np.mean(patchy ** 2) - 1.0) < 0.1
+    cov = [np.std(r) / np.mean(r) for r in (
+        np.sqrt(np.mean(x.reshape(-1, 5000) ** 2, axis=1)) for x in (plain, patchy))]
+    assert cov[1] > 1.5 * cov[0]
+    g = DrydenGust(1.0, L, h, np.random.default_rng(5), 0.6, 8.0, np.random.default_rng(6))
+    parts = np.concatenate([g.sample(n, V) for n in (1, 7, 1000, 33_333) * 3])
+    assert np.array_equal(parts, patchy[:len(parts)])
+    with pytest.raises(ValueError, match="needs its own generator"):
+        DrydenGust(1.0, L, h, np.random.default_rng(5), 0.6)
+
+
 @pytest.mark.parametrize("alt_m, T, p, rho", [(0, 288.15, 101325.0, 1.2250),
                                                (5000, 255.65, 54019.9, 0.73612),
                                                (11000, 216.65, 22632.1, 0.36392),
