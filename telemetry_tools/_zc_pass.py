@@ -306,7 +306,10 @@ class PassTracker:
     def _fit(self, p: dict, end_ns: int) -> PassFit | None:
         t = np.fromiter(self._t, dtype=np.int64, count=len(self._t))
         y = np.fromiter(self._y, dtype=float, count=len(self._y))
-        sel = (t >= p["start"]) & (t <= end_ns) & (np.abs(y) <= p["limit"])
+        # as long on the old side as on the new: a fast pass leaves the fitted range soon
+        # after zero, and seconds of the curved approach would tilt its line
+        start = max(p["start"], p["t_lo"] - max(end_ns - p["t_hi"], 200_000_000))
+        sel = (t >= start) & (t <= end_ns) & (np.abs(y) <= p["limit"])
         inner = sel & (np.abs(y) >= self.inner_nm)
         if (np.count_nonzero(inner & (y > 0)) >= MIN_SIDE_N
                 and np.count_nonzero(inner & (y < 0)) >= MIN_SIDE_N):
