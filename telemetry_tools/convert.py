@@ -53,10 +53,10 @@ def convert(src: str | os.PathLike | Sequence[str | os.PathLike], dst: str | os.
     src = srcs[0]
     s_in = src.suffix.lower()
     if s_in == ".mcap" and s_out in TABLE_SUFFIXES:
-        if units or rate_hz or time_column or columns:
-            raise ValidationError("--units, --rate-hz, --time-column and --columns apply to "
-                                  "table import "
-                                  "only; an MCAP carries its own units and rates")
+        if units or rate_hz or time_column or columns or not split_held or flight_id:
+            raise ValidationError("--units, --rate-hz, --time-column, --columns, --keep-held "
+                                  "and --flight-id apply to table import only; an MCAP "
+                                  "carries its own units, rates and flight id")
         out = []
         with open_recording(src) as rec:
             names = [group] if group else list(rec.groups)
@@ -91,6 +91,12 @@ def _tables_to_mcap(srcs: list[Path], dst: Path, *, units, group, rate_hz, time_
     if len(srcs) > 1 and (group or (mapping is not None and mapping.group)):
         raise ValidationError("a group name (--group or the mapping's [group] name) applies "
                               "to one table; several tables are named after their files")
+    if len(srcs) > 1 and (rate_hz or time_column or columns
+                          or (mapping is not None and mapping.rate_hz)):
+        raise ValidationError("--rate-hz, --time-column, --columns and the mapping's [group] "
+                              "rate_hz apply to one table; with several, each table needs its "
+                              "own time column (convert a header-less or time-less table "
+                              "alone first)")
     names = [p.stem for p in srcs] if len(srcs) > 1 else [None]
     dup = sorted({n for n in names if n is not None and names.count(n) > 1})
     if dup:
@@ -136,10 +142,11 @@ def _tables_to_mcap(srcs: list[Path], dst: Path, *, units, group, rate_hz, time_
     out = [] if len(srcs) == 1 else [f"wrote {dst}: {len(srcs)} tables, "
                                      f"{sum(len(i.groups) for i in imports)} groups"]
     for p, imp in zip(srcs, imports):
-        n_chan = len({c for b in imp.blocks if b.group == imp.group for c in b.channels})
+        own = [b for b in imp.blocks if b.group == imp.group]
+        n_chan = len({c for b in own for c in b.channels})
         head = f"wrote {dst}: " if len(srcs) == 1 else f"  {p.name}: "
-        out.append(f"{head}group {imp.group}, {imp.n_rows} rows x {n_chan} channels at "
-                   f"{imp.rate_hz:g} Hz in {sum(b.group == imp.group for b in imp.blocks)} "
+        out.append(f"{head}group {imp.group}, {sum(b.n_samples for b in own)} rows x {n_chan} "
+                   f"channels at {imp.groups.get(imp.group, imp.rate_hz):g} Hz in {len(own)} "
                    f"blocks, {imp.n_gaps} gap(s), times snapped to the rate grid by at most "
                    f"{imp.max_time_error_ns} ns")
         out.extend(f"  note: {n}" for n in imp.notes)

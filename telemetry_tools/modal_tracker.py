@@ -464,11 +464,14 @@ class ModalTracker:
             cand = [p for p in poles if m.f_lo_hz <= p.frequency_hz <= m.f_hi_hz]
             peaks = _distinct_peaks(cand, spec, f, j_band) if cand else \
                 [(float(f[inband][np.argmax(spec[inband, j_band])]), 0.05)]
-            # each peak is fitted in its share of the band (split at the geometric mean)
-            edges = [m.f_lo_hz] + [math.sqrt(a[0] * b[0]) for a, b in zip(peaks, peaks[1:])] \
+            # each peak is fitted in its share of the band (split at the geometric mean of
+            # neighbours in frequency; the peaks stay strongest first for the tracks)
+            by_f = sorted(pk[0] for pk in peaks)
+            edges = [m.f_lo_hz] + [math.sqrt(a * b) for a, b in zip(by_f, by_f[1:])] \
                 + [m.f_hi_hz]
             fits = []
-            for (fg, zg), lo, hi in zip(peaks, edges, edges[1:]):
+            for fg, zg in peaks:
+                lo, hi = edges[by_f.index(fg)], edges[by_f.index(fg) + 1]
                 k = np.argmin(np.abs(f - fg))
                 j = int(np.argmax(spec[k])) if len(peaks) > 1 else j_band
                 fit = fit_ambient_mode(y[:, j], c.rate_hz, fg, zg, band_hz=(lo, hi),
@@ -621,7 +624,12 @@ class ModalTracker:
         events = self._compare(tp, e, base.frequency_hz, base.damping_ratio,
                                base.sigma_frequency_hz, base.sigma_damping_ratio,
                                "the test point's baseline", "point")
-        if e.sigma_damping_ratio < base.sigma_damping_ratio:
+        # (only by an estimate consistent with it and relatively sharper: sigma falls with
+        # the damping, so "smaller sigma" alone would let a gradual drop become the baseline)
+        if (e.sigma_damping_ratio / max(e.damping_ratio, 1e-12)
+                < base.sigma_damping_ratio / max(base.damping_ratio, 1e-12)
+                and abs(e.damping_ratio - base.damping_ratio)
+                <= 2 * math.hypot(e.sigma_damping_ratio, base.sigma_damping_ratio)):
             tp.baseline[e.mode] = e
         fb = self._flight_base.get(e.mode)
         if fb is not None and fb.test_point != tp.index:
@@ -676,12 +684,13 @@ class ModalTracker:
         return events
 
     def _low_on_two_windows(self, tp: _TestPoint, e: ModalEstimate, low: bool) -> bool:
-        """The minimum-damping WARNING needs two ambient windows that share no data (the
-        first low estimate of the point and one a window later) with the bound below the
-        minimum: estimates come every ``update_s`` from overlapping windows, so at a true
+        """The minimum-damping WARNING needs the bound below the minimum on every ambient
+        estimate for a whole window (so on two windows that share no data): estimates come every ``update_s`` from overlapping windows, so at a true
         damping just above the limit a single 95 % bound below it is expected every few
         minutes. A decay is one independent estimate and counts at once."""
         if not low:
+            if e.method == "ambient":
+                tp.low_since.pop(e.mode, None)  # the run of low windows is broken
             return False
         if e.method != "ambient":
             return True

@@ -246,7 +246,8 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
     per_block = int(block_samples or max(1, round(rate)))
     blocks, err = _segment(path, time_name, t_ns, values, rate, group, all_names, per_block,
                            row_of)
-    one_segment = all(b.t0_ns == a.end_ns for a, b in zip(blocks, blocks[1:]))
+    # (block ends round to whole ns, so adjacent blocks may be 1 ns apart)
+    one_segment = all(b.t0_ns - a.end_ns <= 1 for a, b in zip(blocks, blocks[1:]))
     held = _held_columns(values) if split_held else {}
     notes: list[str] = []
     if held and not one_segment:
@@ -269,12 +270,22 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
             del groups[group]
         for (h, phase), js in sorted(classes.items()):
             slow = rate / h
-            name = group if not keep and len(classes) == 1 else f"{group}_{slow:g}hz"
+            # (group names allow no '.': 51.2 Hz is "51p2hz")
+            tag = f"{slow:g}".replace(".", "p")
+            name = group if not keep and len(classes) == 1 else f"{group}_{tag}hz"
             n = 2
             while name in groups:
-                name, n = f"{group}_{slow:g}hz_{n}", n + 1
+                name, n = f"{group}_{tag}hz_{n}", n + 1
             groups[name] = slow
             sel = values[phase::h][:, js]
+            if phase:
+                first = [j for j in js if not (values[phase, j] == values[0, j]
+                                               or np.isnan(values[phase, j])
+                                               and np.isnan(values[0, j]))]
+                if first:
+                    notes.append(f"column(s) {[all_names[j] for j in first]}: the value of "
+                                 f"the first {phase} row(s), held from before the table "
+                                 "began, falls before the first update and is not carried")
             t0 = int(t_ns[0] + round(phase * 1e9 / rate))
             tt = t0 + np.round(np.arange(len(sel)) * (1e9 / slow)).astype(np.int64)
             sb, _ = _segment(path, time_name, tt, sel, slow, name,

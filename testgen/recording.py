@@ -410,8 +410,9 @@ def slow_windup_spec(seed: int, *, rate_nm_s: tuple[float, float] = (5.0, 15.0),
     dyn = float(rng.uniform(*dynamic_nm))
     norm = math.sqrt(sum(m.hinge_nm ** 2 for m in spec.modes))
     modes = tuple(_replace(m, hinge_nm=dyn * m.hinge_nm / norm) for m in spec.modes)
-    if low_mode_hz is not None:
-        modes = (_replace(modes[0], frequency_hz=low_mode_hz, hinge_nm=dyn), *modes[1:])
+    if low_mode_hz is not None:  # the whole dynamic moment in that mode
+        modes = (_replace(modes[0], frequency_hz=low_mode_hz, hinge_nm=dyn),
+                 *(_replace(m, hinge_nm=0.0) for m in modes[1:]))
     return _replace(spec, hinge_nm_per_g=per_g, modes=modes, hinge_offset_nm=0.0)
 
 

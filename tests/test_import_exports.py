@@ -355,3 +355,38 @@ def test_f16_imports_with_its_documented_command(tmp_path, capsys):
     assert main(["detect", str(out), "--config", str(cfg)]) == 0
     text = capsys.readouterr().out
     assert "does not run" not in text and "accel_drive_point_norm" not in text
+
+
+def test_review_fixes_of_the_held_split_and_the_convert_options(tmp_path):
+    """Review of row 6: a gapless table at a rate whose period is not a whole number of ns
+    is gapless for the held split too; a value held from before the table began is said to
+    be dropped; the summary line states the rate of an all-held table's group; options that
+    cannot apply are refused, not ignored."""
+    rate = 204.8  # 4.8828125 ms: block ends round to whole ns
+    n = 2048
+    held = np.repeat(np.arange(n // 4, dtype=float), 4)[:n]
+    t = np.round(np.arange(n) * 1e9 / rate).astype(np.int64)
+    p = tmp_path / "r.csv"
+    with open(p, "w") as f:
+        f.write("t_ns,a_g,b_g\nns,g,g\n")
+        pd.DataFrame({"t": t, "a": np.random.default_rng(1).normal(size=n),
+                      "b": held}).to_csv(f, index=False, header=False)
+    imp = read_table(p)
+    assert imp.n_gaps == 0 and set(imp.groups) == {"data", "data_51p2hz"}
+    # the first change at row 2: rows 0-1 hold a value from before the table
+    q = tmp_path / "ph.csv"
+    v = np.concatenate([[9.0, 9.0], np.repeat(np.arange(40, dtype=float), 4)])
+    with open(q, "w") as f:
+        f.write("t_ns,x_g\nns,g\n")
+        pd.DataFrame({"t": np.arange(len(v)) * 5_000_000, "x": v}).to_csv(
+            f, index=False, header=False)
+    imp = read_table(q)
+    assert imp.groups == {"data": 50.0}
+    assert any("held from before the table began" in note for note in imp.notes)
+    lines = convert(q, tmp_path / "ph.mcap")
+    assert "at 50 Hz" in lines[0] and f"{len(v[2::4])} rows" in lines[0]
+    with pytest.raises(Exception, match="--keep-held"):
+        convert(tmp_path / "ph.mcap", tmp_path / "back.csv", split_held=False)
+    pf, ps, mp, _, _ = _two_tables(tmp_path)
+    with pytest.raises(Exception, match="apply to one table"):
+        convert([pf, ps], tmp_path / "two.mcap", rate_hz=2000.0)

@@ -135,8 +135,9 @@ def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbul
     (0.78 %) no estimate's 95 % upper bound is below 1 %: the ambient ones are +-0.2-0.3 %,
     and the decays that stand less than 10x out of the random response (one gave
     0.36 +- 0.15 %, a decay held up by the turbulence under it) are not used (issue 11,
-    row 2), so the warning is not raised there either. Within a point the condition is
-    held, and nothing is raised against the point's own baseline."""
+    row 2), so today the warning is not raised there either; it may be raised only there.
+    Within a point the condition is held, and nothing is raised against the point's own
+    baseline."""
     sc, sim, _, p, events = turbulent
     truth = truth_modes(sc)
     f1, z1 = truth[0][1]
@@ -301,17 +302,19 @@ def test_no_damping_alarm_without_evidence_on_the_independent_family(seed):
     assert p.modal.history and all(e.method == "ambient" for e in p.modal.history)
 
 
-def test_two_modes_in_one_band_are_two_tracks_not_a_jump():
+@pytest.mark.parametrize("upper_g", [0.15, 0.3])
+def test_two_modes_in_one_band_are_two_tracks_not_a_jump(upper_g):
     """Issue 11, row 7: a band (13.5-30 Hz) holding two modes of similar strength (17 and
     24 Hz, testgen, patchy turbulence) gave one track that jumped between them, whichever
     was the stronger in the window, and raised "+44 % frequency shift". Now the named track
     follows one mode, the other is reported as a second track "rotation#2", and nothing is
-    raised."""
+    raised. With the upper mode twice as strong (0.3 g), each is still fitted in its own
+    share of the band (the review found them swapped, losing both estimates)."""
     from testgen import Mode, draw_spec, generate
 
     modes = (Mode(17.0, 0.02, surface_g=0.15, airframe_g=0.1, hinge_nm=5.0,
                   position_deg=0.01, command_g_per_deg=0.01),
-             Mode(24.0, 0.025, surface_g=0.15, airframe_g=0.1, hinge_nm=5.0,
+             Mode(24.0, 0.025, surface_g=upper_g, airframe_g=0.1, hinge_nm=5.0,
                   position_deg=0.01, command_g_per_deg=0.01))
     rec = generate(replace(draw_spec(1), modes=modes, sweeps=(), raps=(), duration_s=150.0))
     cfg = PipelineConfig(lco=None, modal=ModalTrackerConfig.from_dict(
@@ -328,3 +331,34 @@ def test_two_modes_in_one_band_are_two_tracks_not_a_jump():
     assert near["rotation"] != near["rotation#2"] and all(len(v) == 1 for v in near.values())
     assert min(len(v) for v in tracks.values()) >= 20
     assert not [e for e in events if e.kind.value in ("frequency_shift", "damping_drop")]
+
+
+def test_damping_alarm_rules_on_a_sequence_of_estimates():
+    """Review of issue 11's row 2 (direct estimates into the tracker's check):
+    (a) an isolated 95 % bound under the minimum, then clean windows, then another one four
+    minutes later is no WARNING (the run of low windows must last a whole window);
+    (b) a damping falling 3.0 -> 1.3 % in small steps (sigma falling with it, as Au's law
+    has it) is caught as a drop: a sharper estimate replaces the point's baseline only when
+    it agrees with it, so the baseline does not follow the drop down."""
+    from telemetry_tools.modal_tracker import ModalEstimate, ModalTracker, _TestPoint
+
+    cfg = ModalTrackerConfig.from_dict({"modes": [{"name": "bending", "f_lo_hz": 5.0,
+                                                   "f_hi_hz": 15.0}]})
+
+    def est(t_s, z, sz):
+        return ModalEstimate("bending", int(t_s * 1e9), "ambient", 10.0, z, 0.05, sz, "a_g",
+                             30.0)
+
+    tr, tp = ModalTracker(cfg), _TestPoint(1, 1e4, 0)
+    seq = [(0, 0.008, 0.0008)] + [(t, 0.014, 0.0008) for t in range(10, 240, 10)] + \
+        [(240, 0.008, 0.0008)]
+    assert not [m for t, z, s in seq for m in tr._check(tp, est(t, z, s))]
+    # a whole window of low bounds is one
+    tr, tp = ModalTracker(cfg), _TestPoint(1, 1e4, 0)
+    low = [m for t in range(0, 40, 2) for m in tr._check(tp, est(t, 0.006, 0.0008))]
+    assert [m.severity.name for m in low] == ["WARNING"] and low[0].t_ns == 30_000_000_000
+    tr, tp = ModalTracker(cfg), _TestPoint(1, 1e4, 0)
+    zs = [0.03 - 0.0017 * k for k in range(11)]
+    out = [m for k, z in enumerate(zs)
+           for m in tr._check(tp, est(10 * k, z, 0.0012 * math.sqrt(z / 0.03)))]
+    assert any("below the test point's baseline 3.0 %" in m.message for m in out)
