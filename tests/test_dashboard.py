@@ -231,6 +231,36 @@ def test_guidance_goes_stale_with_the_link_and_says_so():
     assert render_fast(state, 10.0, None, now_s=60.0).guidance_text.startswith("NO DATA for")
 
 
+def test_link_and_guidance_describe_one_status_even_if_a_new_one_arrives_mid_render():
+    """The monitor thread publishes statuses while the dashboard renders. The link line and
+    the guidance were read from the status at two moments: after a 3 s stall of the data,
+    the link said "NO DATA for 3.0 s" (the status at the start of the render) beside a live
+    "APPROACHING" (the new status that arrived during it), as the browser test caught
+    under CPU load. Both now come from one read."""
+    g_old = _guidance(in_band=False, hinge_moment_nm=+679.0, t_ns=int(10e9))
+    g_new = _guidance(in_band=False, hinge_moment_nm=+660.0, t_ns=int(13e9))
+
+    class Publishing(LiveState):
+        """Returns the old status on the first read of a render, the new one after."""
+        reads = 0
+
+        @property
+        def latest_status(self):
+            self.reads += 1
+            return old if self.reads == 1 else new
+
+    state = Publishing()
+    state.blocks([Block("fast", 0, 0, 100.0, ("hinge_moment_nm",), np.zeros((100, 1)))])
+    old = MonitorStatus(int(10e9), guidance={"hinge_moment_nm": g_old}, n_blocks=1,
+                        arrival_wall_s=50.0)
+    new = MonitorStatus(int(13e9), guidance={"hinge_moment_nm": g_new}, n_blocks=2,
+                        arrival_wall_s=53.0)
+    f = render_fast(state, 10.0, None, now_s=53.0)
+    assert f.link.startswith("NO DATA for 3.0 s")
+    assert not f.guidance_text.startswith(("ZERO LOAD", "TOO FAST", "APPROACHING",
+                                           "MOVING AWAY"))
+
+
 def _onset(t_s, f=10.5, a=4.4, inside=True):
     return Event(EventKind.LCO_ONSET, int(t_s * 1e9), "lco", Severity.WARNING,
                  ("accel_surface_tip_g",), "KNOCK IT OFF",

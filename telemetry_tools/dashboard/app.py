@@ -168,9 +168,11 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
                 seen.get("p") == picked and not holes:
             # nothing new; the link line and the guidance still age (a stale link, and a
             # guidance that no longer holds, must show)
-            now = time.monotonic()
-            g_text, g_style = guidance_parts(state, registry_of(), now)
-            link = fg.link_view(state.latest_status, now)
+            # one status for both: the monitor thread may publish a new one between reads,
+            # and the link must not say NO DATA while the guidance shows the newer status
+            now, status = time.monotonic(), state.latest_status
+            g_text, g_style = guidance_parts(state, registry_of(), now, status)
+            link = fg.link_view(status, now)
             return ([dash.no_update] * (len(FAST_CHARTS) + 1) + [g_text, g_style]
                     + [dash.no_update] * 2
                     + [link, dash.no_update, r_text, dash.no_update, dash.no_update, False])
@@ -580,19 +582,22 @@ def render_fast(state: LiveState, window_s: float, registry,
     charts = tuple(charts)
     x_range = None if t_end is None else [round(t_end / 1e9 - window_s, 4),
                                           round(t_end / 1e9, 4)]
-    g_text, g_style = guidance_parts(state, registry, now_s)
+    # (the status read once, above: guidance and link describe the same moment)
+    g_text, g_style = guidance_parts(state, registry, now_s, status)
     av = fg.alarm_view(state.alarm)
     a_style = dict(_BANNER) if av.visible else {"display": "none"}
     return FastRender(charts, x_range, g_text, g_style, av.text, a_style,
                       fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v})
 
 
-def guidance_parts(state: LiveState, registry, now_s: float | None) -> tuple[str, dict]:
+def guidance_parts(state: LiveState, registry, now_s: float | None,
+                   status=None) -> tuple[str, dict]:
     """The guidance bar's text and style now: it ages with the wall clock (stale past
     :data:`~.figures.STALE_AFTER_S` without data), so it is drawn at every tick, also when
-    nothing new has arrived."""
+    nothing new has arrived. ``status``: the monitor status to describe (default: the
+    latest; pass the one the link line is drawn from, so the two agree)."""
     hm = panel_channels(state.channels(), registry)["hinge_moment"]
-    status = state.latest_status
+    status = status if status is not None else state.latest_status
     g = status.guidance.get(hm[0]) if status is not None and hm else None
     age = (now_s - status.arrival_wall_s) if (status is not None and now_s is not None
                                                and status.arrival_wall_s) else None
