@@ -207,6 +207,7 @@ class _TestPoint:
     baseline: dict = field(default_factory=dict)    # mode -> ModalEstimate
     latched: set = field(default_factory=set)       # (event kind, mode) raised here
     low_since: dict = field(default_factory=dict)   # mode -> first t_ns its bound was low
+    baseline_since: dict = field(default_factory=dict)  # mode -> t_ns of its first estimate
 
 
 #: A second pole in a band is a second mode when it has this share of the strongest's
@@ -624,12 +625,12 @@ class ModalTracker:
         events = self._compare(tp, e, base.frequency_hz, base.damping_ratio,
                                base.sigma_frequency_hz, base.sigma_damping_ratio,
                                "the test point's baseline", "point")
-        # (only by an estimate consistent with it and relatively sharper: sigma falls with
-        # the damping, so "smaller sigma" alone would let a gradual drop become the baseline)
-        if (e.sigma_damping_ratio / max(e.damping_ratio, 1e-12)
-                < base.sigma_damping_ratio / max(base.damping_ratio, 1e-12)
-                and abs(e.damping_ratio - base.damping_ratio)
-                <= 2 * math.hypot(e.sigma_damping_ratio, base.sigma_damping_ratio)):
+        # (only while the baseline is being established, the point's first window of
+        # estimates: sigma falls with the damping, so a sharper estimate later on could be
+        # a gradual drop, which must be measured against the baseline, not become it)
+        since = tp.baseline_since.setdefault(e.mode, base.t_ns)
+        if (e.sigma_damping_ratio < base.sigma_damping_ratio
+                and e.t_ns - since <= self.config.window_s * 1e9):
             tp.baseline[e.mode] = e
         fb = self._flight_base.get(e.mode)
         if fb is not None and fb.test_point != tp.index:

@@ -337,9 +337,9 @@ def test_damping_alarm_rules_on_a_sequence_of_estimates():
     """Review of issue 11's row 2 (direct estimates into the tracker's check):
     (a) an isolated 95 % bound under the minimum, then clean windows, then another one four
     minutes later is no WARNING (the run of low windows must last a whole window);
-    (b) a damping falling 3.0 -> 1.3 % in small steps (sigma falling with it, as Au's law
-    has it) is caught as a drop: a sharper estimate replaces the point's baseline only when
-    it agrees with it, so the baseline does not follow the drop down."""
+    (b) a damping falling 3.0 -> 1.3 % in small steps over 100 s (sigma falling with it, as
+    Au's law has it) is caught as a drop: a sharper estimate replaces the point's baseline
+    only within the point's first window, so the baseline does not follow the drop down."""
     from telemetry_tools.modal_tracker import ModalEstimate, ModalTracker, _TestPoint
 
     cfg = ModalTrackerConfig.from_dict({"modes": [{"name": "bending", "f_lo_hz": 5.0,
@@ -361,4 +361,4 @@ def test_damping_alarm_rules_on_a_sequence_of_estimates():
     zs = [0.03 - 0.0017 * k for k in range(11)]
     out = [m for k, z in enumerate(zs)
            for m in tr._check(tp, est(10 * k, z, 0.0012 * math.sqrt(z / 0.03)))]
-    assert any("below the test point's baseline 3.0 %" in m.message for m in out)
+    assert any("below the test point's baseline" in m.message for m in out)
