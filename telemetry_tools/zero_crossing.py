@@ -21,10 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal, stats
 
-from ._zc_kernels import (CROSSING, ENTER, F_PREV_Y, I_BAND_T0, I_H_N, I_HAS_LC,
-                          I_HAS_PEND, I_HAS_PREV, I_IN_BAND, I_PREV_T, I_R_HEAD,
-                          I_R_N, I_SIDE, new_state, ring_rate,
-                          zc_block)
+from ._zc_kernels import (ENTER, F_PREV_Y, I_BAND_T0, I_HAS_PREV, I_IN_BAND, I_PREV_T,
+                          I_R_HEAD, I_R_N, new_state, ring_rate, zc_block)
 from ._zc_pass import PassFit, PassTracker, line_at, robust_line
 from .blocks import Block
 from .detector_base import FLIGHT_KEYS, FlightContext, StreamFilter, config_from, require
@@ -68,14 +66,13 @@ class ZeroCrossingConfig:
     rate_window_s : float
         Window of the hinge-moment rate estimate.
     fit_band : (float, float)
-        The crossing time is where a straight line fitted to the smoothed moment between
-        these fractions of the near-zero band, on both sides of zero, crosses zero. Near
-        zero the surface floats across its freeplay and the gauge reads a flat zero over a
-        range of load, so the last sign change can be seconds off the crossing of the
-        load trend. The crossing is reported once the moment leaves the band on the new
-        side (the fit then has both sides), when it turns back, or at the end of the data.
+        The crossing of a pass is the zero of a robust line through the smoothed moment
+        between these fractions of the near-zero band (the outer one raised to four times
+        the dynamic level when that is larger; the inner part left out when enough remains:
+        near zero the surface floats across its freeplay and the gauge reads a flat zero
+        over a range of load). See :mod:`._zc_pass` and docs/detectors.md.
     fit_window_s : float
-        Longest history kept for that fit.
+        Longest stretch of one pass fit.
     max_wait_q_s : float
         Live monitor only (``FlightContext.live``): samples wait for the dynamic pressure
         (ground or air?) at most this long in stream time; then detection starts without a
@@ -175,8 +172,7 @@ class ZeroCrossingDetector:
         self._ground_n = 0
         self._airborne = False
         self.context.watch_level("dynamic_pressure_pa", c.ground_q_pa)
-        # detection state (see _zc_kernels): side of zero, last sign change, pending
-        # crossing, band, and the recent smoothed samples for the rate and the fit
+        # band state and the recent smoothed samples for the rate (see _zc_kernels)
         self._st: dict | None = None
         self._n_seen = 0               # smoothed samples so far (decimation of the context)
         self._expected_ns: int | None = None
@@ -250,15 +246,12 @@ class ZeroCrossingDetector:
         y = self._filter(filled)[:, 0] - (self._offset or 0.0)
         tc = t - self._delay_ns  # the smoothed value at t describes the moment at t - delay
         st = self._st
-        ri, rf = zc_block(tc, y, good, c.band, c.hysteresis, c.fit_band[0], c.fit_band[1],
-                          int(c.rate_window_s * 1e9), int(c.fit_window_s * 1e9),
-                          st["si"], st["sf"], st["rt"], st["ry"], st["ht"], st["hy"])
+        ri, rf = zc_block(tc, y, good, c.band, c.hysteresis, int(c.rate_window_s * 1e9),
+                          st["si"], st["sf"], st["rt"], st["ry"])
+        # (crossings come from the pass fits, see _publish)
         for (kind, t_ns, band_t0), (yv, rate) in zip(ri.tolist(), rf.tolist()):
-            if kind == CROSSING:
-                continue  # crossings come from the pass fits (see _publish)
-            else:
-                self._band_event(EventKind.ZERO_BAND_ENTER if kind == ENTER
-                                 else EventKind.ZERO_BAND_EXIT, t_ns, yv, rate, band_t0)
+            self._band_event(EventKind.ZERO_BAND_ENTER if kind == ENTER
+                             else EventKind.ZERO_BAND_EXIT, t_ns, yv, rate, band_t0)
         self._publish(tc, y, good)
         self._update_guidance()
         return events
@@ -304,7 +297,6 @@ class ZeroCrossingDetector:
         events += self._band_covers_all()
         if self._st is not None:
             si, sf = self._st["si"], self._st["sf"]
-            si[I_HAS_PEND] = 0
             if si[I_IN_BAND] and si[I_HAS_PREV]:
                 self._band_event(EventKind.ZERO_BAND_EXIT, int(si[I_PREV_T]), float(sf[F_PREV_Y]),
                                  self._rate(), int(si[I_BAND_T0]), final=True)
@@ -327,7 +319,7 @@ class ZeroCrossingDetector:
                              self._rate(), int(si[I_BAND_T0]), why="data gap")
         self._filter.reset()
         self._last_raw = None
-        for k in (I_IN_BAND, I_HAS_PREV, I_SIDE, I_HAS_LC, I_R_N, I_H_N, I_HAS_PEND):
+        for k in (I_IN_BAND, I_HAS_PREV, I_R_N):
             si[k] = 0
 
     def _setup(self, rate_hz: float) -> None:
@@ -336,8 +328,7 @@ class ZeroCrossingDetector:
         self._filter = StreamFilter(sos, 1)
         self._delay_ns = int(round(math.sqrt(2) / (2 * math.pi * c.smoothing_hz) * 1e9))
         self._rate_hz = rate_hz
-        self._st = new_state(int(math.ceil(c.rate_window_s * rate_hz)),
-                             int(math.ceil(c.fit_window_s * rate_hz)))
+        self._st = new_state(int(math.ceil(c.rate_window_s * rate_hz)))
 
     def _waits_for_q(self) -> bool:
         exp = self.context.expected
