@@ -538,7 +538,7 @@ def main(argv=None) -> None:
                     help="first seed of the independent family (< 100000: seeds used in tuning)")
     ap.add_argument("--evidence", action="store_true",
                     help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
-                         "bands and 6 coherence times of steadiness")
+                         "bands, 6 coherence times of steadiness, or a line standing alone")
     ap.add_argument("--widened-hours", type=float, default=0.0,
                     help="hours of part 1w (scenario (a) widened as issue 11 asks; 0: skip)")
     ap.add_argument("--modal-hours", type=float, default=None,

@@ -19,7 +19,7 @@ STOPPED, GAP, INVALID, END_OF_DATA = 0, 1, 2, 3
 
 
 def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
-              lag_max: int = 1, lag_delay: int = 0) -> dict:
+              lag_max: int = 1, lag_delay: int = 0, level_delay: int = 1) -> dict:
     T, K = n_tracks, n_cycles
     Z = lag_max + lag_delay + 1
     return {
@@ -69,6 +69,17 @@ def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
         "s_w": np.zeros(T),                     # sum of |z|^4 (the effective sample count)
         "s_e": np.zeros((T, lag_max + 1)),      # sum of |z|^2 over the pairs at each lag
         "s_n": np.zeros(T),                     # weight of the samples in the sums
+        # the band's power now: |z|^2 exponentially weighted over about a second, at once
+        # (not late, and during an LCO too): with the background power it says whether
+        # the turbulence (every band) or this band alone has risen
+        "sh_p": np.zeros(T),
+        "sh_ok": np.zeros(T, np.bool_),
+        "lp_ring": np.zeros((T, level_delay + 1)),
+        "lp_skip": np.zeros((T, level_delay + 1), np.bool_),
+        "lp_head": np.zeros(T, np.int64),
+        "lp_n": np.zeros(T, np.int64),
+        "lg_p": np.zeros(T),
+        "lg_w": np.zeros(T),
         # the band's output demodulated at its centre frequency fc, averaged over each
         # 1/fc segment of absolute time (segment boundaries do not depend on the blocking)
         "acc_re": np.zeros(T),
@@ -139,6 +150,109 @@ def _push_z(tr, zr, zi, z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s
         s_e[tr, k] += math.sqrt(e2 * (br * br + bi * bi))
     s_w[tr] = lam * s_w[tr] + e2 * e2  # sum |z|^4: with sum |z|^2, the effective count
     s_n[tr] = lam * s_n[tr] + 1.0
+
+
+@njit(cache=True)
+def _push_level(tr, zr, zi, skip, sh_p, sh_ok, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w,
+                lam_sh, lam_lg, delay):
+    """The band's power now (``sh_p``, over about a second, at once) and its background
+    power (``lg_p / lg_w``, a weighted mean over ``line_background_s``, each sample entering
+    ``delay`` cycles, i.e. ``line_delay_s``, late and none taken in an LCO or an
+    excitation). Both memories are in seconds, so every band of the bank sees the same
+    stretch of flight."""
+    p_now = zr * zr + zi * zi
+    if sh_ok[tr]:
+        sh_p[tr] = lam_sh * sh_p[tr] + (1.0 - lam_sh) * p_now
+    else:
+        sh_p[tr] = p_now
+        sh_ok[tr] = True
+    D = lp_ring.shape[1]
+    h = lp_head[tr]
+    lp_ring[tr, h] = p_now
+    lp_skip[tr, h] = skip
+    lp_head[tr] = (h + 1) % D
+    lp_n[tr] += 1
+    if lp_n[tr] <= delay:
+        return
+    q = (h - delay) % D
+    lg_w[tr] = lam_lg * lg_w[tr] + (0.0 if lp_skip[tr, q] else 1.0)
+    lg_p[tr] = lam_lg * lg_p[tr] + (0.0 if lp_skip[tr, q] else lp_ring[tr, q])
+
+
+@njit(cache=True)
+def _background(t2, keep, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, delay):
+    """(power sum, weight) of track ``t2``'s background: the samples already in it (older
+    than its delay) and those of the delay ring that are older than the newest ``keep``
+    (the run being judged and its build-up are never their own background)."""
+    D = lp_ring.shape[1]
+    p, w = lg_p[t2], lg_w[t2]
+    n_ring = min(delay, lp_n[t2])
+    for k in range(keep, n_ring):
+        q = (lp_head[t2] - 1 - k) % D
+        if not lp_skip[t2, q]:
+            p += lp_ring[t2, q]
+            w += 1.0
+    return p, w
+
+
+@njit(cache=True)
+def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
+                  lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
+                  lp_skip, lp_head, lp_n, lp_delay):
+    """Whether an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
+    is a line standing alone (docs/detectors.md): its band above ``excess_min`` times its
+    own background level (the rms envelope of its random response) times the common rise
+    of the channel's other bands, none of which has risen more than ``regime_max``.
+
+    The other bands are those two or more steps away whose background is ready and that
+    do not pass the line's 2nd or 3rd harmonic at half gain or more; their power over the
+    last second has the line's own leakage (its gain in their band) taken out (a band
+    that the leakage holds more than half of is not used), and their
+    rise is the square root of that against their background power. At least two must
+    remain; the common rise is their median. One turbulence drives every band: for one
+    band alone to rise ``excess_min`` times, its mode's damping must have fallen
+    ``excess_min`` squared times. A rise of every band (take-off, a patch) is another
+    regime, judged by coherence.
+    """
+    p0, w0 = _background(tr, int(math.ceil(run_s * fcs[tr])), lp_ring, lp_skip, lp_head, lp_n,
+                         lg_p, lg_w, lp_delay[tr])
+    if w0 < ready_w[tr] or p0 <= 0:
+        return False
+    own = 2.0 * math.sqrt(p0 / w0)
+    excess = amp / own
+    if excess <= excess_min:
+        return False
+    a_true = amp / max(_gain(sos, tr, f, fs), 1e-6)
+    m = 0
+    rises = np.empty(col.shape[0])
+    for t2 in range(col.shape[0]):
+        if (t2 == tr or col[t2] != col[tr] or not own_coh[t2] or not sh_ok[t2]
+                or abs(band_idx[t2] - band_idx[tr]) < 2):
+            continue
+        # over the same stretch as the line's own background (their power now is the
+        # last second's)
+        p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip, lp_head,
+                             lp_n, lg_p, lg_w, lp_delay[t2])
+        if w2 < ready_w[t2] or p2 <= 0:
+            continue
+        bg = p2 / w2
+        # the line's own second and third harmonics (a freeplay's impacts) raise their bands
+        if _gain(sos, t2, 2.0 * f, fs) >= 0.5 or _gain(sos, t2, 3.0 * f, fs) >= 0.5:
+            continue
+        # the line's own leakage into this band, as its complex envelope sees it (the mean
+        # over one 1/fc segment of a tone off the centre by df: sinc(df / fc))
+        x = math.pi * (f - fcs[t2]) / fcs[t2]
+        sinc = math.sin(x) / x if x != 0 else 1.0
+        leak = 0.5 * a_true * _gain(sos, t2, f, fs) * abs(sinc)
+        if leak * leak > 0.5 * sh_p[t2]:
+            continue  # the line holds this band: it cannot show what the turbulence did
+        rises[m] = math.sqrt((sh_p[t2] - leak * leak) / bg)
+        m += 1
+    if m < 2:
+        return False
+    # every other band within the regime; the line's excess against their common rise
+    return rises[:m].max() <= regime_max and \
+        excess > excess_min * max(np.median(rises[:m]), 1.0)
 
 
 @njit(cache=True)
@@ -298,9 +412,9 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
               cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_n, cyc_head,
               in_lco, lco_onset, lco_f, lco_amp, lco_bg, lco_peak, lco_growth, lco_quiet,
               in_bad, bad_t0, settle, restart, lco_gain,
-              z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, acc_re, acc_im, acc_n,
-              acc_seg,
-              rot_re, rot_im, div_track, own_coh):
+              z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, sh_p, sh_ok,
+              lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, acc_re, acc_im, acc_n, acc_seg,
+              rot_re, rot_im, div_track, own_coh, band_idx):
     """Records (int part: kind, track, t_ns, aux; float part: 6 values) of one block.
 
     ``par``: samples per background segment, k_sigma, abs_limit_g, min_amplitude_g,
@@ -331,6 +445,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     coh_times, lam, coh_delay = par[14], par[15], int(par[16])
     coh_ready, coh_default, max_run = par[17], par[18], int(par[19])
     coh_ratio = par[20]
+    excess_min, regime_max, short_s = par[21], par[22], par[23]
+    line_delay_s, line_bg_s, line_ready_s = par[24], par[25], par[26]
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
     rf = np.zeros((cap, 6))
@@ -341,6 +457,11 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     fcs = np.sqrt(band_lo * band_hi)
     rot_c = np.cos(2 * math.pi * fcs / fs)
     rot_s = -np.sin(2 * math.pi * fcs / fs)
+    lam_sh = np.exp(-1.0 / (fcs * short_s))  # one envelope sample a cycle
+    lam_lg = np.exp(-1.0 / (fcs * line_bg_s))
+    lp_delay = np.minimum(np.ceil(fcs * line_delay_s), lp_ring.shape[1] - 1).astype(np.int64)
+    # enough background: line_ready_s of samples (the weight's limit is fc x line_bg_s)
+    ready_w = (1.0 - np.exp(-line_ready_s / line_bg_s)) / (1.0 - lam_lg)
     for tr in range(T):
         if gap_ns > 0:
             # a hole in the data: the filter restarts and the cycle around it is lost; a
@@ -408,6 +529,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                         _push_z(tr, acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr], z_re, z_im,
                                 z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, lam, coh_delay,
                                 in_lco[tr] or _excited(exc, ring_ns, ti, ti), in_lco[tr])
+                        _push_level(tr, acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr],
+                                    in_lco[tr] or _excited(exc, ring_ns, ti, ti), sh_p, sh_ok,
+                                    lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, lam_sh[tr],
+                                    lam_lg[tr], lp_delay[tr])
                     acc_re[tr] = acc_im[tr] = 0.0
                     acc_n[tr] = 0
                     acc_seg[tr] = sg
@@ -498,10 +623,24 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                         for k in range(M2):
                             a_now += cyc_peak[tr, (cyc_head[tr] - 1 - k) % K]
                         a_now /= M2
-                        n_coh = coh_times * (coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n,
-                                                              coh_ready, coh_default, a_now,
-                                                              coh_ratio)
-                                             if own_coh[tr] else coh_default)
+                        span = cyc_t1[tr, (cyc_head[tr] - 1) % K] - \
+                            cyc_t0[tr, (cyc_head[tr] - M2) % K]
+                        f_now = M2 * 1e9 / span if span > 0 else 0.0
+                        # the run and a second of build-up before it stay out of the
+                        # background it is judged against
+                        run_s = (ti - cyc_t0[tr, (cyc_head[tr] - M2) % K]) / 1e9 + 1.0
+                        if coh_times > 0 and own_coh[tr] and excess_min > 0 and f_now > 0 \
+                                and _stands_alone(
+                                tr, f_now, a_now, run_s, col, band_idx, band_lo, band_hi, fcs,
+                                own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
+                                lp_ring, lp_skip, lp_head, lp_n, lp_delay):
+                            # a line standing alone: no run of coherence times is needed
+                            n_coh = 1e-9  # > 0: still the evidence test, not the legacy rules
+                        else:
+                            n_coh = coh_times * (coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n,
+                                                                  coh_ready, coh_default, a_now,
+                                                                  coh_ratio)
+                                                 if own_coh[tr] else coh_default)
                         n_req = min(max_run, max(M2, int(math.ceil(n_coh))))
                         # divergence (growth at every cycle) is watched in the wide band
                         # only: narrow-band random response rises steadily out of each fade

@@ -87,10 +87,11 @@ class LcoConfig:
     coherence_times : float
         How many coherence times of the band's own random response an LCO must stay
         steady (frequency and envelope) for: narrow-band random response does so for
-        about one (docs/detectors.md).
-        0 (the default while issue 11 is open): off, the amplitude rules of issue 4 (an
-        oscillation above ``abs_limit_g`` qualifies whatever the background). 6 with
-        ``bank_per_octave = 3``: the evidence test under evaluation (docs/detectors.md).
+        about one (docs/detectors.md: the evidence test). 0 (the default while issue 11 is
+        open): off, the amplitude rules of issue 4 (an oscillation above ``abs_limit_g``
+        qualifies whatever the background), which raise false alarms on the random
+        response of a lightly damped mode. 6 with ``bank_per_octave = 3``: the evidence
+        test under evaluation.
     coherence_lag_max, coherence_memory_cycles, coherence_delay_cycles : int, float, int
         The coherence time is the lag (cycles, up to ``coherence_lag_max``) at which the
         magnitude of the autocorrelation of the band's complex envelope (one sample a cycle)
@@ -107,6 +108,20 @@ class LcoConfig:
         An oscillation more than this many times the background's level is judged with
         the default coherence time: a background of another regime (the ground run, calm
         air before a patch) says nothing of the random response now.
+    line_excess, line_regime_max, line_memory_s : float, float, float
+        A line standing alone needs no run of coherence times (only ``relaxed_cycles``
+        steady cycles): its narrow band above ``line_excess`` times its background level
+        (the rms envelope of its own random response), relative to the rise of the
+        channel's other bands (power over ``line_memory_s`` against their background,
+        the median of the bands two or more steps away), while that common rise is at most
+        ``line_regime_max``. One turbulence drives every band: for one band to rise that
+        far alone its mode's damping must have fallen ``line_excess`` squared times.
+        0: off.
+    line_delay_s, line_background_s, line_ready_s : float
+        The background power of each band: a mean over ``line_background_s`` of the samples
+        older than the run judged and a second of build-up before it (a ring holds the last
+        ``line_delay_s``, the longest such stretch), none from an LCO or an excitation; not
+        used before ``line_ready_s`` of it.
     envelope_cv : float
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
@@ -151,10 +166,16 @@ class LcoConfig:
     coherence_lag_max: int = 60
     coherence_memory_cycles: float = 300.0
     coherence_delay_cycles: int = 40
-    coherence_ready_cycles: float = 60.0
+    coherence_ready_cycles: float = 20.0
     coherence_default_cycles: float = 16.0
     max_run_cycles: int = 240
     coherence_max_ratio: float = 30.0
+    line_excess: float = 10.0
+    line_regime_max: float = 3.0
+    line_memory_s: float = 1.0
+    line_delay_s: float = 4.0
+    line_background_s: float = 30.0
+    line_ready_s: float = 1.0
 
     def __post_init__(self) -> None:
         bands = tuple(tuple(float(x) for x in b) for b in self.bands_hz)
@@ -201,6 +222,17 @@ class LcoConfig:
              f"coherence_default_cycles={self.coherence_default_cycles} must be > 0"),
             (self.coherence_max_ratio > 1,
              f"coherence_max_ratio={self.coherence_max_ratio} must be > 1"),
+            (self.line_excess == 0 or self.line_excess > 1,
+             f"line_excess={self.line_excess} must be 0 (off) or > 1"),
+            (self.line_regime_max >= 1,
+             f"line_regime_max={self.line_regime_max} must be >= 1"),
+            (self.line_memory_s > 0, f"line_memory_s={self.line_memory_s} must be > 0 s"),
+            (self.line_delay_s >= 0, f"line_delay_s={self.line_delay_s} must be >= 0 s"),
+            (self.line_background_s > self.line_memory_s,
+             f"line_background_s={self.line_background_s} must be > line_memory_s="
+             f"{self.line_memory_s} s"),
+            (0 < self.line_ready_s <= 3 * self.line_background_s,
+             f"line_ready_s={self.line_ready_s} must be in (0, 3 x line_background_s] s"),
             (self.max_run_cycles >= max(self.min_cycles, self.relaxed_cycles),
              f"max_run_cycles={self.max_run_cycles} must be >= relaxed_cycles and min_cycles"),
         ])
@@ -277,7 +309,9 @@ class _GroupTracks:
                                max(config.min_cycles, config.relaxed_cycles,
                                    config.max_run_cycles),
                                max(1, int(round(config.background_s))),
-                               config.coherence_lag_max, config.coherence_delay_cycles)
+                               config.coherence_lag_max, config.coherence_delay_cycles,
+                               int(math.ceil(max(self.band_hi, default=1.0)
+                                             * config.line_delay_s)) + 2)
         self.par = np.array([max(1, int(round(rate_hz))), config.k_sigma,
                              config.abs_limit_g, config.min_amplitude_g, config.freq_tolerance,
                              config.envelope_cv, config.end_cycles, config.end_fraction,
@@ -287,7 +321,11 @@ class _GroupTracks:
                              config.coherence_times, 1.0 - 1.0 / config.coherence_memory_cycles,
                              config.coherence_delay_cycles, config.coherence_ready_cycles,
                              config.coherence_default_cycles, config.max_run_cycles,
-                             config.coherence_max_ratio])
+                             config.coherence_max_ratio, config.line_excess,
+                             config.line_regime_max, config.line_memory_s,
+                             config.line_delay_s, config.line_background_s,
+                             config.line_ready_s])
+        self.band_idx = np.array([b for _, b in self.tracks], dtype=np.int64)
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
 
@@ -365,7 +403,7 @@ class LcoDetector:
         st = g.state
         ri, rf = lco_block(x, bad, t, gap_ns, t_gap, g.col, g.sos, g.zi0, g.band_lo,
                            g.band_hi, g.par, exc, int(c.excitation_ringdown_s * 1e9),
-                           *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh)
+                           *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh, g.band_idx)
         if len(t):
             self._last_t[key] = int(t[-1])
         # the kernel reports track by track; episodes are formed in data-time order (an

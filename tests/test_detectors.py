@@ -628,3 +628,36 @@ def test_evidence_test_declares_an_lco_at_its_fundamental_not_its_third_harmonic
           .run(rec.blocks) if e.kind.value == "lco_onset"]
     assert len(on) == 1 and on[0].value("frequency").value == pytest.approx(9.0, rel=0.03)
     assert 39e9 <= on[0].t_ns <= 70e9
+
+
+def _evidence_onsets(rec, **extra):
+    cfg = PipelineConfig(lco=LcoConfig(**EVIDENCE, **extra))
+    return [e for e in Pipeline(rec.registry, cfg).run(rec.blocks) if e.kind.value == "lco_onset"]
+
+
+def test_a_line_standing_alone_is_declared_without_waiting_for_coherence_times():
+    """A 0.5 g LCO at 11 Hz, far from the two modes (5 and 25 Hz, 2 % damping, 0.05 g) whose random
+    response in patchy turbulence fills the other bands: its band rises some 30 times while
+    the others do not, which the random response of a damped mode cannot do under the same
+    turbulence. It starts 8 s into the recording, when the band's coherence time is not
+    yet measured. It is declared from its first steady run (within 2 s of reaching 80 %
+    of its amplitude); with the rule off (``line_excess = 0``) it waits for the default
+    coherence time (16 cycles, six times)."""
+    from testgen import LcoInsert, Mode, RecordingSpec, Turbulence, generate
+
+    li = LcoInsert(8.0, 28.0, 11.0, 0.5, rise_s=0.5, jitter=0.005, harmonic3=0.05)
+    spec = RecordingSpec(seed=31, duration_s=40.0,
+                         modes=(Mode(5.0, 0.02, 0.05, 0.02), Mode(25.0, 0.02, 0.05, 0.02)),
+                         turbulence=Turbulence(sigma_log=0.5, patch_time_s=8.0), lcos=(li,))
+    rec = generate(spec)
+    iv = rec.truth.lco_intervals[0]
+
+    def delay(on):
+        assert len(on) == 1 and on[0].value("frequency").value == pytest.approx(11.0, rel=0.03)
+        return (on[0].t_ns + on[0].value("declared_after").value * 1e9 - iv["t_ref_ns"]) / 1e9
+
+    fast = delay(_evidence_onsets(rec))
+    slow = _evidence_onsets(rec, line_excess=0.0)
+    assert fast <= 2.0, fast
+    assert not slow or delay(slow) > fast + 4.0, (fast, slow and delay(slow))
+
