@@ -307,9 +307,9 @@ def independent_lco(ratios, per_ratio: int, lco: LcoConfig, seed_base: int) -> l
 
 def print_independent(args, lco: LcoConfig) -> None:
     fa = independent_free(args.hours, lco, args.ind_seed_base)
-    tuned = args.ind_seed_base < 100_000  # seeds 0-29, 500-519, 1000-1329 tuned the test
+    tuned = args.ind_seed_base < 100_000  # seeds 0-29, 500-519, 1000-1332, 50000-55007 tuned it
     print(f"4. Independent family (testgen/, seeds from {args.ind_seed_base}; "
-          f"{'among the seeds the LCO evidence test was tuned on (0-29, 500-519, 1000-1329)' if tuned else 'held out: the evidence test was tuned on seeds 0-29, 500-519 and 1000-1329'}):")
+          f"{'among the seeds the LCO evidence test was tuned on (0-29, 500-519, 1000-1332, 50000-55007)' if tuned else 'held out: the evidence test was tuned on seeds 0-29, 500-519, 1000-1332 and 50000-55007'}):")
     print(f"   LCO-free: {fa['recordings']} recordings, {fa['hours']:.2f} h: "
           f"{len(fa['alarms'])} false LCO alarms = {len(fa['alarms']) / fa['hours']:.3f} per hour "
           f"(target 0); detectors at {fa['hours'] * 3600 / fa['detector_s']:.0f}x real time")
