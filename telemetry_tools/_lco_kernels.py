@@ -16,6 +16,9 @@ from numba import njit
 ONSET, GROWTH, END = 1, 2, 3
 # end reasons
 STOPPED, GAP, INVALID, END_OF_DATA = 0, 1, 2, 3
+#: Seconds before a run that are kept out of the background of the line test: the LCO's
+#: build-up (testgen's rise times are 0.3-1 s) must not raise the bar it is judged against.
+LINE_BUILD_UP_S = 1.0
 
 
 def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
@@ -526,13 +529,12 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                 sg = np.int64(math.floor(fc * (ti / 1e9)))
                 if sg != acc_seg[tr]:
                     if acc_n[tr] > 0 and sg == acc_seg[tr] + 1:
-                        _push_z(tr, acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr], z_re, z_im,
-                                z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, lam, coh_delay,
-                                in_lco[tr] or _excited(exc, ring_ns, ti, ti), in_lco[tr])
-                        _push_level(tr, acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr],
-                                    in_lco[tr] or _excited(exc, ring_ns, ti, ti), sh_p, sh_ok,
-                                    lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, lam_sh[tr],
-                                    lam_lg[tr], lp_delay[tr])
+                        zr, zim = acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr]
+                        skip = in_lco[tr] or _excited(exc, ring_ns, ti, ti)
+                        _push_z(tr, zr, zim, z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w,
+                                s_e, s_n, lam, coh_delay, skip, in_lco[tr])
+                        _push_level(tr, zr, zim, skip, sh_p, sh_ok, lp_ring, lp_skip, lp_head,
+                                    lp_n, lg_p, lg_w, lam_sh[tr], lam_lg[tr], lp_delay[tr])
                     acc_re[tr] = acc_im[tr] = 0.0
                     acc_n[tr] = 0
                     acc_seg[tr] = sg
@@ -619,21 +621,26 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                         # in a wide band several modes share the crossings: the coherence
                         # at the oscillation's frequency is not measurable there, and the
                         # conservative default is used
+                        # the latest cycles' mean peak (never ring entries from before a reset)
+                        n_a = min(M2, cyc_n[tr])
                         a_now = 0.0
-                        for k in range(M2):
+                        for k in range(n_a):
                             a_now += cyc_peak[tr, (cyc_head[tr] - 1 - k) % K]
-                        a_now /= M2
-                        span = cyc_t1[tr, (cyc_head[tr] - 1) % K] - \
-                            cyc_t0[tr, (cyc_head[tr] - M2) % K]
-                        f_now = M2 * 1e9 / span if span > 0 else 0.0
-                        # the run and a second of build-up before it stay out of the
-                        # background it is judged against
-                        run_s = (ti - cyc_t0[tr, (cyc_head[tr] - M2) % K]) / 1e9 + 1.0
-                        if coh_times > 0 and own_coh[tr] and excess_min > 0 and f_now > 0 \
-                                and _stands_alone(
-                                tr, f_now, a_now, run_s, col, band_idx, band_lo, band_hi, fcs,
-                                own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
-                                lp_ring, lp_skip, lp_head, lp_n, lp_delay):
+                        a_now /= n_a
+                        line = False
+                        if coh_times > 0 and own_coh[tr] and excess_min > 0 and \
+                                cyc_n[tr] >= M2:
+                            t_run0 = cyc_t0[tr, (cyc_head[tr] - M2) % K]
+                            span = cyc_t1[tr, (cyc_head[tr] - 1) % K] - t_run0
+                            # the run and its build-up stay out of the background it is
+                            # judged against
+                            line = span > 0 and _stands_alone(
+                                tr, M2 * 1e9 / span, a_now,
+                                (ti - t_run0) / 1e9 + LINE_BUILD_UP_S, col, band_idx, band_lo,
+                                band_hi, fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos,
+                                fs, excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
+                                lp_delay)
+                        if line:
                             # a line standing alone: no run of coherence times is needed
                             n_coh = 1e-9  # > 0: still the evidence test, not the legacy rules
                         else:
