@@ -23,19 +23,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LineFit", "PassFit", "PassTracker", "robust_line", "line_zero"]
+__all__ = ["LineFit", "PassFit", "PassTracker", "robust_line", "line_zero", "line_at",
+           "ci95_half_width", "MIN_N_EFF"]
 
 SEGMENT_N = 200        # samples of one segment of the dynamic-level estimate (4 s at 50 Hz)
 SEGMENTS_KEPT = 15     # the level is the median over this many segments (a minute)
 K_SIGMA = 4.0          # a pass must go from -h to +h, h = K_SIGMA * level
 MIN_SIDE_N = 10        # samples needed on each side of zero for a fit
 MIN_SIDE_NS = 1_000_000_000  # a pass holds its new side this long (a rap's swing does not)
+#: The 95 % intervals use Student's t on the effective number of independent samples, at
+#: least this many (a residual correlated over the whole stretch gives an n_eff near 1,
+#: whose t quantile, 12.7, says more about the estimate of n_eff than about the error).
+MIN_N_EFF = 6.0
+
+
+def ci95_half_width(sd: float, n_eff: float) -> float:
+    """Half-width of a 95 % interval from a standard error ``sd`` on ``n_eff`` effective
+    samples (Student's t with ``max(n_eff, MIN_N_EFF) - 2`` degrees of freedom: a line has
+    two parameters)."""
+    from scipy import stats
+
+    return sd * float(stats.t.ppf(0.975, max(n_eff, MIN_N_EFF) - 2))
 
 
 @dataclass(frozen=True)
 class LineFit:
-    """``y = sum(coef[k] * (x - x_ref)**k)`` (a straight line: ``a + b (x - x_ref)``), with
-    the HAC covariance of ``coef`` and the robust residual scale."""
+    """``y = a + b (x - x_ref)`` (``coef = (a, b)``), with the HAC covariance of ``coef``
+    and the robust residual scale."""
 
     x_ref: float
     coef: np.ndarray
@@ -54,8 +68,7 @@ class LineFit:
         return float(self.coef[1])
 
 
-def robust_line(x: np.ndarray, y: np.ndarray, c: float = 1.345, iterations: int = 20,
-                degree: int = 1) -> LineFit:
+def robust_line(x: np.ndarray, y: np.ndarray, c: float = 1.345, iterations: int = 20) -> LineFit:
     """Huber M-estimate of a straight line by iteratively reweighted least squares, with a
     Newey-West covariance (Bartlett kernel; the lag is four times the residuals' 1/e
     correlation length, at most a third of the data).
@@ -74,7 +87,7 @@ def robust_line(x: np.ndarray, y: np.ndarray, c: float = 1.345, iterations: int 
     if n < 3:
         raise ValueError(f"robust_line needs at least 3 points, got {n}")
     x_ref = float(np.mean(x))
-    X = np.vander(x - x_ref, degree + 1, increasing=True)
+    X = np.column_stack([np.ones(n), x - x_ref])
     w = np.ones(n)
     beta = np.linalg.lstsq(X, y, rcond=None)[0]
     scale = 0.0
@@ -128,8 +141,6 @@ def _hac_lag(r: np.ndarray, n: int) -> tuple[int, float]:
 def line_zero(fit: LineFit) -> tuple[float, float]:
     """Where the line crosses zero and the standard error of that point (delta method)."""
     a, b = fit.a, fit.b
-    if len(fit.coef) != 2:
-        raise ValueError("line_zero needs a straight line (degree 1)")
     if b == 0 or not math.isfinite(b):
         return math.nan, math.nan
     x0 = fit.x_ref - a / b
@@ -140,17 +151,12 @@ def line_zero(fit: LineFit) -> tuple[float, float]:
     return x0, math.sqrt(max(var, 0.0))
 
 
-def line_at(fit: LineFit, x: float, x_sd: float = 0.0) -> tuple[float, float]:
-    """The line's value at ``x`` and its standard error, ``x`` itself uncertain by
-    ``x_sd`` (independent of the line's own errors). The error is at least that of a mean
-    of ``n / tau_int`` independent residuals: with residuals correlated over a good part
-    of the stretch the HAC covariance alone is too small."""
-    d = x - fit.x_ref
-    k = np.arange(len(fit.coef))
-    gvec = d ** k
-    slope = float(np.sum(k[1:] * fit.coef[1:] * d ** (k[1:] - 1)))
+def line_at(fit: LineFit, x: float) -> tuple[float, float]:
+    """The line's value at ``x`` and its standard error. The error is at least that of a
+    mean of ``n / tau_int`` independent residuals: with residuals correlated over a good
+    part of the stretch the HAC covariance alone is too small."""
+    gvec = np.array([1.0, x - fit.x_ref])
     var = max(float(gvec @ fit.cov @ gvec), fit.scale ** 2 * fit.tau_int / fit.n)
-    var += (slope * x_sd) ** 2
     return float(gvec @ fit.coef), math.sqrt(max(var, 0.0))
 
 
@@ -160,8 +166,7 @@ class PassFit:
 
     ``t_ns``/``t_sd_s``: the zero of the trend and its standard error; ``rate_nm_s`` the
     trend's slope (its sign is the direction); ``window_ns`` the stretch fitted;
-    ``fit_t_ns`` the times of the samples used (for fits of other series over the same
-    pass); ``level_nm`` the dynamic level and ``hysteresis_nm`` the ``h`` in use;
+    ``level_nm`` the dynamic level and ``hysteresis_nm`` the ``h`` in use;
     ``fitted``: False when too few samples allowed a fit (the time is then the sign change
     and its error a quarter of the pass).
     """
@@ -170,14 +175,11 @@ class PassFit:
     t_sd_s: float
     rate_nm_s: float
     window_ns: tuple[int, int]
-    fit_t_ns: np.ndarray
     level_nm: float
     hysteresis_nm: float
     fitted: bool
     #: effective number of independent samples in the fit (n / tau_int)
     n_eff: float = math.inf
-    #: samples further than this from zero were not fitted
-    limit_nm: float = math.inf
 
 
 class PassTracker:
@@ -212,6 +214,7 @@ class PassTracker:
         self._seg_t: list[int] = []
         self._seg_y: list[float] = []
         self._levels: deque[float] = deque(maxlen=SEGMENTS_KEPT)
+        self._level = math.nan   # median of _levels, renewed with each segment
         self._side = 0
         self._last_out = {1: None, -1: None}   # last time beyond +-h on each side
         self._after_ns: int | None = None       # fits start after the previous pass
@@ -220,7 +223,7 @@ class PassTracker:
     @property
     def level_nm(self) -> float:
         """Robust level of the dynamic part (NaN until the first 4 s segment)."""
-        return float(np.median(self._levels)) if self._levels else math.nan
+        return self._level
 
     @property
     def hysteresis_nm(self) -> float:
@@ -260,6 +263,7 @@ class PassTracker:
         self._seg_y.append(yi)
         if len(self._seg_t) >= SEGMENT_N:
             self._levels.append(_segment_level(self._seg_t, self._seg_y))
+            self._level = float(np.median(self._levels))
             self._seg_t, self._seg_y = [], []
         h = self.hysteresis_nm
         if not math.isfinite(h):
@@ -322,12 +326,12 @@ class PassTracker:
             t0_ns = ts[0] + t0 * 1e9 if math.isfinite(t0) else math.nan
             if (math.isfinite(t0_ns) and ts[0] <= t0_ns <= ts[-1]
                     and (fit.b > 0) == (p["side"] > 0)):
-                return PassFit(int(round(t0_ns)), sd, fit.b, (int(ts[0]), int(ts[-1])), ts,
-                               p["level"], p["h"], True, fit.n / fit.tau_int, p["limit"])
+                return PassFit(int(round(t0_ns)), sd, fit.b, (int(ts[0]), int(ts[-1])),
+                               p["level"], p["h"], True, fit.n / fit.tau_int)
         span = (p["t_hi"] - p["t_lo"]) / 1e9
         rate = 2 * p["h"] / span * p["side"] if span > 0 else math.nan
         return PassFit(sign_t, span / 4, rate, (int(p["t_lo"]), int(p["t_hi"])),
-                       ts, p["level"], p["h"], False, math.inf, p["limit"])
+                       p["level"], p["h"], False, math.inf)
 
     @staticmethod
     def _sign_change(t: np.ndarray, y: np.ndarray, p: dict) -> int:

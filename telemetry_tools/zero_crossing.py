@@ -19,11 +19,11 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal, stats
+from scipy import signal
 
 from ._zc_kernels import (ENTER, F_PREV_Y, I_BAND_T0, I_HAS_PREV, I_IN_BAND, I_PREV_T,
                           I_R_HEAD, I_R_N, new_state, ring_rate, zc_block)
-from ._zc_pass import PassFit, PassTracker, line_at, robust_line
+from ._zc_pass import PassFit, PassTracker, ci95_half_width, line_at, robust_line
 from .blocks import Block
 from .detector_base import FLIGHT_KEYS, FlightContext, StreamFilter, config_from, require
 from .events import Event, EventKind, Quantity, Severity
@@ -33,10 +33,6 @@ __all__ = ["ZeroCrossingConfig", "ZeroCrossingDetector", "Guidance"]
 #: Nz at a crossing is fitted (against the moment) over this far either side of it: the
 #: gust part of Nz, correlated over a second or so, must average out.
 NZ_HALF_WINDOW_NS = 10_000_000_000
-#: The 95 % intervals use Student's t on the effective number of independent samples, at
-#: least this many (a residual correlated over the whole stretch gives an n_eff near 1,
-#: whose t quantile, 12.7, says more about the estimate of n_eff than about the error).
-MIN_N_EFF = 6.0
 
 
 @dataclass(frozen=True)
@@ -182,7 +178,6 @@ class ZeroCrossingDetector:
         self._passes = PassTracker(c.fit_window_s, c.fit_band[1] * c.band,
                                    c.fit_band[0] * c.band, c.hysteresis_nm or 0.0)
         self._max_abs_nm = 0.0   # largest airborne |moment|: does the band cover it all?
-        self._n_airborne = 0
         self._t_first_air: int | None = None
 
     # -- properties ------------------------------------------------------------------------
@@ -272,7 +267,6 @@ class ZeroCrossingDetector:
         self._max_abs_nm = max(self._max_abs_nm, float(np.max(np.abs(ys))))
         if self._t_first_air is None:
             self._t_first_air = int(tc[sel][0])
-        self._n_airborne += len(ys)
         for f in self._passes.update(tc[sel], ys):
             self._pass_crossing(f)
 
@@ -442,7 +436,7 @@ class ZeroCrossingDetector:
             flight = [q for q in flight if q.name != "nz"]  # Nz is the fitted one or none
             if nz is not None:
                 flight[:0] = [Quantity("nz", nz[0], "g"), Quantity("nz_ci95", nz[1], "g")]
-            tci = f.t_sd_s * float(stats.t.ppf(0.975, max(f.n_eff, MIN_N_EFF) - 2))
+            tci = ci95_half_width(f.t_sd_s, f.n_eff)
             nz_txt = (f" at Nz {nz[0]:.2f}±{nz[1]:.2f} g" if nz is not None else
                       " [Nz not fitted: flight data late or missing]")
             fit_txt = f", t ±{tci:.2f} s" if f.fitted else " (sign change: too few samples)"
@@ -491,14 +485,12 @@ class ZeroCrossingDetector:
             return None
         fit = robust_line(m[sel][ok], nz[ok])
         v, sd = line_at(fit, 0.0)
-        # the 95 % half-width, on the Student t of the effective number of samples
-        n_eff = max(fit.n / fit.tau_int, MIN_N_EFF)
-        return (v, sd * float(stats.t.ppf(0.975, n_eff - 2))) if math.isfinite(v) else None
+        return (v, ci95_half_width(sd, fit.n / fit.tau_int)) if math.isfinite(v) else None
 
     def _band_covers_all(self) -> list[Event]:
         """Said once, at the end: every airborne sample was inside the near-zero band."""
         c = self.config
-        if not self._n_airborne or self._max_abs_nm >= c.band:
+        if self._t_first_air is None or self._max_abs_nm >= c.band:
             return []
         setting = ("band_nm" if c.band_nm is not None else
                    f"limit_load_nm = {c.limit_load_nm:g} N·m x band_fraction = "

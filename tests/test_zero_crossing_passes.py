@@ -5,6 +5,8 @@ the whole recording is said once, naming the setting."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -53,11 +55,21 @@ def test_line_zero_is_exact_on_a_line_and_its_interval_covers_under_correlated_n
     assert 0.88 <= hits / 300 <= 0.99
 
 
-def test_line_at_includes_the_error_of_its_abscissa():
-    x = np.linspace(0, 1, 50)
-    fit = robust_line(x, 2.0 + 3.0 * x)
-    v, sd = line_at(fit, 0.5, x_sd=0.1)
-    assert v == pytest.approx(3.5) and sd == pytest.approx(0.3, rel=1e-6)
+def test_line_at_matches_the_ordinary_least_squares_error_on_white_residuals():
+    """On white Gaussian residuals the robust line's value and its standard error at x agree
+    with the textbook OLS ones, sigma sqrt(1/n + (x - mean)^2 / Sxx)."""
+    rng = np.random.default_rng(4)
+    x = np.linspace(0, 10, 400)
+    y = 2.0 + 3.0 * x + rng.normal(0, 0.5, len(x))
+    fit = robust_line(x, y)
+    A = np.column_stack([np.ones(len(x)), x])
+    coef, res, *_ = np.linalg.lstsq(A, y, rcond=None)
+    sigma = math.sqrt(res[0] / (len(x) - 2))
+    for xv in (0.0, 5.0, 12.0):
+        v, sd = line_at(fit, xv)
+        ols_sd = sigma * math.sqrt(1 / len(x) + (xv - x.mean()) ** 2 / np.sum((x - x.mean()) ** 2))
+        assert v == pytest.approx(coef[0] + coef[1] * xv, abs=3 * ols_sd)
+        assert sd == pytest.approx(ols_sd, rel=0.2)
 
 
 def test_pass_tracker_is_chunk_invariant():
