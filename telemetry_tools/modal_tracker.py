@@ -206,8 +206,8 @@ class _TestPoint:
     ambient_margin: tuple | None = None             # the latest ambient window's
     baseline: dict = field(default_factory=dict)    # mode -> ModalEstimate
     latched: set = field(default_factory=set)       # (event kind, mode) raised here
-    low_since: dict = field(default_factory=dict)   # mode -> first t_ns its bound was low
-    baseline_since: dict = field(default_factory=dict)  # mode -> t_ns of its first estimate
+    low_since_ns: dict = field(default_factory=dict)   # mode -> first t_ns its bound was low
+    baseline_since_ns: dict = field(default_factory=dict)  # mode -> t_ns of its first estimate
 
 
 #: A second pole in a band is a second mode when it has this share of the strongest's
@@ -628,7 +628,7 @@ class ModalTracker:
         # (only while the baseline is being established, the point's first window of
         # estimates: sigma falls with the damping, so a sharper estimate later on could be
         # a gradual drop, which must be measured against the baseline, not become it)
-        since = tp.baseline_since.setdefault(e.mode, base.t_ns)
+        since = tp.baseline_since_ns.setdefault(e.mode, base.t_ns)
         if (e.sigma_damping_ratio < base.sigma_damping_ratio
                 and e.t_ns - since <= self.config.window_s * 1e9):
             tp.baseline[e.mode] = e
@@ -691,11 +691,11 @@ class ModalTracker:
         minutes. A decay is one independent estimate and counts at once."""
         if not low:
             if e.method == "ambient":
-                tp.low_since.pop(e.mode, None)  # the run of low windows is broken
+                tp.low_since_ns.pop(e.mode, None)  # the run of low windows is broken
             return False
         if e.method != "ambient":
             return True
-        t0 = tp.low_since.setdefault(e.mode, e.t_ns)
+        t0 = tp.low_since_ns.setdefault(e.mode, e.t_ns)
         return e.t_ns - t0 >= self.config.window_s * 1e9
 
     def _close_test_point(self) -> Event | None:

@@ -257,8 +257,9 @@ def test_link_and_guidance_describe_one_status_even_if_a_new_one_arrives_mid_ren
                         arrival_wall_s=53.0)
     f = render_fast(state, 10.0, None, now_s=53.0)
     assert f.link.startswith("NO DATA for 3.0 s")
-    assert not f.guidance_text.startswith(("ZERO LOAD", "TOO FAST", "APPROACHING",
-                                           "MOVING AWAY"))
+    # the old status's guidance (+679 N·m at 10 s), marked stale, not the new one's
+    assert f.guidance_text.startswith("NO DATA for 3 s") and "+679 N·m" in f.guidance_text
+    assert state.reads == 1  # and the header's clock from the same read
 
 
 def _onset(t_s, f=10.5, a=4.4, inside=True):

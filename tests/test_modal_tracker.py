@@ -135,8 +135,8 @@ def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbul
     (0.78 %) no estimate's 95 % upper bound is below 1 %: the ambient ones are +-0.2-0.3 %,
     and the decays that stand less than 10x out of the random response (one gave
     0.36 +- 0.15 %, a decay held up by the turbulence under it) are not used (issue 11,
-    row 2), so today the warning is not raised there either; it may be raised only there.
-    Within a point the condition is held, and nothing is raised against the point's own
+    row 2), so the warning is not raised at any point of this flight (that it is raised
+    when a bound is below the limit is tested on given estimates below). Within a point the condition is held, and nothing is raised against the point's own
     baseline."""
     sc, sim, _, p, events = turbulent
     truth = truth_modes(sc)
@@ -151,7 +151,7 @@ def test_trend_from_point_to_point_is_flagged_against_the_flight_baseline(turbul
     assert points("frequency_shift", "flight baseline") == {3, 4, 5}
     drops = points("damping_drop", "flight baseline")
     assert {4, 5} <= drops <= {3, 4, 5}
-    assert points("damping_drop", "below the minimum") <= {5}
+    assert points("damping_drop", "below the minimum") == set()
     assert not [e for e in events if "test point's baseline" in e.message]
     # each raised once per point, baseline and mode
     keys = [(e.kind.value, e.message.split(",")[0], next(k for k, w in enumerate(windows)

@@ -189,7 +189,7 @@ def build_app(state: LiveState, *, registry_of=lambda: None, title: str = "LCO m
         return ([nu if c.figure is None else c.figure for c in f.charts]
                 + [stream, f.guidance_text, f.guidance_style, f.alarm_text,
                    f.alarm_style, f.link, f"{n_upd} ({n_full} full redraws)", r_text,
-                   fg.clock_text(state.latest_status, state.latest_ns),
+                   f.clock,
                    {"v": version, "w": window_s, "p": picked, "n": n_upd, "full": n_full},
                    False])
 
@@ -416,6 +416,7 @@ class FastRender:
     alarm_style: dict
     link: str
     y_ranges: dict = field(default_factory=dict)  # chart id -> [low, high] (a floored range)
+    clock: str = ""          # the header's time, from the same status as link and guidance
 
     @property
     def figures(self) -> list:
@@ -587,17 +588,17 @@ def render_fast(state: LiveState, window_s: float, registry,
     av = fg.alarm_view(state.alarm)
     a_style = dict(_BANNER) if av.visible else {"display": "none"}
     return FastRender(charts, x_range, g_text, g_style, av.text, a_style,
-                      fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v})
+                      fg.link_view(status, now_s), {k: v for k, v in y_ranges.items() if v},
+                      fg.clock_text(status, t_end))
 
 
 def guidance_parts(state: LiveState, registry, now_s: float | None,
-                   status=None) -> tuple[str, dict]:
+                   status) -> tuple[str, dict]:
     """The guidance bar's text and style now: it ages with the wall clock (stale past
     :data:`~.figures.STALE_AFTER_S` without data), so it is drawn at every tick, also when
-    nothing new has arrived. ``status``: the monitor status to describe (default: the
-    latest; pass the one the link line is drawn from, so the two agree)."""
+    nothing new has arrived. ``status``: the monitor status to describe (None: none yet),
+    the one read for the link line, so the two agree."""
     hm = panel_channels(state.channels(), registry)["hinge_moment"]
-    status = status if status is not None else state.latest_status
     g = status.guidance.get(hm[0]) if status is not None and hm else None
     age = (now_s - status.arrival_wall_s) if (status is not None and now_s is not None
                                                and status.arrival_wall_s) else None
