@@ -11,7 +11,7 @@ from .channels import ChannelRegistry
 from .errors import TableFormatError, ValidationError
 from .mcap_io import open_recording, write_recording
 from .metadata import FlightMetadata
-from .tabular import TABLE_SUFFIXES, load_unit_mapping, read_table, write_table
+from .tabular import TABLE_SUFFIXES, column_names, load_unit_mapping, read_table, write_table
 
 __all__ = ["convert"]
 
@@ -103,7 +103,7 @@ def _tables_to_mcap(srcs: list[Path], dst: Path, *, units, group, rate_hz, time_
         raise ValidationError(f"tables {[str(p) for p in srcs]} share the file name(s) {dup}: "
                               "their groups would have one name; rename a file")
     if mapping is not None and len(srcs) > 1:
-        headers = {p: _column_names(p, columns) for p in srcs}
+        headers = {p: set(column_names(p, columns)) for p in srcs}
         unused = [c for c in mapping.channels if not any(c in h for h in headers.values())]
         if unused:
             raise TableFormatError(str(units), f"column(s) {unused} named in the mapping file "
@@ -157,18 +157,3 @@ def _tables_to_mcap(srcs: list[Path], dst: Path, *, units, group, rate_hz, time_
             out.append("  note: the tables' time spans do not overlap: check that they share "
                        "one time base")
     return out
-
-
-def _column_names(path: Path, columns) -> set[str]:
-    """The column names a table's header (or ``--columns``) gives, without reading it all."""
-    if columns:
-        return set(columns)
-    if path.suffix.lower() in (".parquet", ".pq"):
-        from .tabular import _pyarrow
-
-        _, pq = _pyarrow(path)
-        return set(pq.read_schema(path).names)
-    with open(path, encoding="utf-8-sig", errors="replace") as f:
-        line = f.readline()
-    sep = "," if "," in line else None
-    return {c.strip().strip('"').strip() for c in line.split(sep)}

@@ -49,7 +49,7 @@ from .errors import ConfigError, TableFormatError, ValidationError
 from .units import CANONICAL, UnitError, factor_to_canonical, quantities_of
 
 __all__ = ["TableImport", "UnitMapping", "load_unit_mapping", "read_table", "write_table",
-           "TABLE_SUFFIXES"]
+           "column_names", "TABLE_SUFFIXES"]
 
 #: text tables (comma- or whitespace-delimited) and Parquet
 TEXT_SUFFIXES = (".csv", ".txt", ".dat", ".tsv")
@@ -354,6 +354,42 @@ def _split_header(line: str) -> list[str]:
     return [c.strip().strip('"').strip() for c in line.rstrip("\r\n").split(",")]
 
 
+def _whitespace_delimited(raw: bytes) -> bool:
+    """Whether a table's first line is delimited by whitespace (no comma, fields apart)."""
+    nl = raw.find(b"\n")
+    first = raw[: nl if nl >= 0 else len(raw)]
+    return b"," not in first and re.search(rb"\S[ \t]+\S", first) is not None
+
+
+def _header_fields(line: str) -> tuple[list[str], bool]:
+    """The fields of a (comma-separated) first line, and whether it ended in a comma: a
+    trailing comma on every line (common in exports) gives an empty last field."""
+    fields = _split_header(line)
+    trailing = len(fields) > 1 and fields[-1] == ""
+    return (fields[:-1] if trailing else fields), trailing
+
+
+def column_names(path: Path, columns: Sequence[str] | None = None) -> list[str]:
+    """The column names of a table, read from its header as :func:`read_table` reads it
+    (or ``columns``, the names of a table without one), without reading the whole file."""
+    if columns:
+        return [str(c).strip() for c in columns]
+    path = Path(path)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        _, pq = _pyarrow(path)
+        return list(pq.read_schema(path).names)
+    with open(path, "rb") as f:
+        raw = f.read(65536)
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
+    if b"\n" not in raw and b"\r" in raw:
+        raw = raw.replace(b"\r", b"\n")
+    if _whitespace_delimited(raw):
+        raw = _whitespace_to_commas(raw)
+    lines = raw.decode("utf-8", errors="replace").splitlines()
+    return _header_fields(lines[0])[0] if lines else []
+
+
 def _is_time_name(name: str) -> bool:
     return bool(re.search(r"(?:^|_)(ns|us|ms|s)$", name)) or name.lower() in ("time", "t")
 
@@ -372,18 +408,12 @@ def _read_csv(path: Path, time_column: str | None, columns: Sequence[str] | None
         raw = raw[3:]
     if b"\n" not in raw and b"\r" in raw:  # classic Mac line endings
         raw = raw.replace(b"\r", b"\n")
-    nl = raw.find(b"\n")
-    first = raw[: nl if nl >= 0 else len(raw)]
-    if b"," not in first and re.search(rb"\S[ \t]+\S", first):
+    if _whitespace_delimited(raw):
         raw = _whitespace_to_commas(raw)
     text_head = raw[:65536].decode("utf-8", errors="replace").splitlines()
     if not text_head:
         raise TableFormatError(str(path), "file is empty", row=1)
-    fields = _split_header(text_head[0])
-    # A trailing comma on every line (common in exports) gives an empty last field.
-    trailing = len(fields) > 1 and fields[-1] == ""
-    if trailing:
-        fields = fields[:-1]
+    fields, trailing = _header_fields(text_head[0])
     headerless = all(f != "" and _is_number(f) for f in fields)
     if columns is not None:
         if not headerless:

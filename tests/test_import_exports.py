@@ -14,12 +14,13 @@ import pandas as pd
 import pytest
 
 from telemetry_tools import TableFormatError
+from telemetry_tools.errors import ValidationError
 from telemetry_tools.cli import main
 from telemetry_tools.convert import convert
 from telemetry_tools.events import EventKind
 from telemetry_tools.mcap_io import open_recording
 from telemetry_tools.pipeline import Pipeline
-from telemetry_tools.tabular import load_unit_mapping, read_table
+from telemetry_tools.tabular import column_names, load_unit_mapping, read_table
 from telemetry_tools.units import factor_to_canonical
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -385,8 +386,20 @@ def test_review_fixes_of_the_held_split_and_the_convert_options(tmp_path):
     assert any("held from before the table began" in note for note in imp.notes)
     lines = convert(q, tmp_path / "ph.mcap")
     assert "at 50 Hz" in lines[0] and f"{len(v[2::4])} rows" in lines[0]
-    with pytest.raises(Exception, match="--keep-held"):
+    with pytest.raises(ValidationError, match="--keep-held"):
         convert(tmp_path / "ph.mcap", tmp_path / "back.csv", split_held=False)
     pf, ps, mp, _, _ = _two_tables(tmp_path)
-    with pytest.raises(Exception, match="apply to one table"):
+    with pytest.raises(ValidationError, match="apply to one table"):
         convert([pf, ps], tmp_path / "two.mcap", rate_hz=2000.0)
+
+
+def test_column_names_read_the_header_as_the_import_does(tmp_path):
+    """The names several-table conversion checks the mapping against are those the import
+    itself reads: a whitespace-delimited header, a trailing comma, a byte-order mark."""
+    cases = {"ws.txt": "time_s   acc_g\tnz_g\n0 1 2\n0.1 1 2\n",
+             "tc.csv": "\ufefftime_s,acc_g,nz_g,\n0,1,2,\n0.1,1,2,\n"}
+    for name, text in cases.items():
+        p = tmp_path / name
+        p.write_text(text, encoding="utf-8")
+        assert column_names(p) == ["time_s", "acc_g", "nz_g"], name
+    assert column_names(tmp_path / "ws.txt", ["a", "b"]) == ["a", "b"]
