@@ -407,9 +407,10 @@ def independent_modal(hours: float, seed_base: int) -> dict:
         truth = sorted(rec.truth.modes)
         for e in p.modal.history:
             if e.method == "ambient":
-                # a band's second track (m1#2) is scored against the nearest true mode
+                # a band's second track is scored against the nearest true mode; the
+                # named one against its band's (modal_bands names band k "m<k>")
                 z = min(truth, key=lambda fz: abs(fz[0] - e.frequency_hz))[1] \
-                    if "#" in e.mode else truth[int(e.mode[1:])][1]
+                    if e.second_track else truth[int(e.band[1:])][1]
                 total += 1
                 within += abs(e.damping_ratio - z) <= 2 * e.sigma_damping_ratio
         alarms += [(seed, e) for e in ev if e.kind.value == "damping_drop"]

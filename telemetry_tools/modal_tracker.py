@@ -166,6 +166,8 @@ class ModalEstimate:
     standard uncertainties (the inverse Fisher information of the likelihood fit for ambient
     windows, the Cramér-Rao bound for decays); ``sigma_*_au`` are Au's uncertainty law for
     the same window (ambient only, NaN for decays), for comparison and test planning.
+    ``mode`` names the track: the configured mode's name, or ``<name>#2`` for a second
+    mode found in its band at once; ``band`` is always the configured mode's name.
     """
 
     mode: str
@@ -182,6 +184,16 @@ class ModalEstimate:
     test_point: int = -1
     sigma_frequency_au_hz: float = math.nan
     sigma_damping_au: float = math.nan
+    band: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.band:
+            object.__setattr__(self, "band", self.mode)
+
+    @property
+    def second_track(self) -> bool:
+        """A second mode found in the configured mode's band (no configured baseline)."""
+        return self.mode != self.band
 
 
 @dataclass(frozen=True)
@@ -489,7 +501,8 @@ class ModalTracker:
                                            fit.damping_ratio, fit.sigma_frequency_hz,
                                            fit.sigma_damping_ratio, self._chans[j], c.window_s,
                                            sigma_frequency_au_hz=fit.sigma_frequency_au_hz,
-                                           sigma_damping_au=fit.sigma_damping_au))
+                                           sigma_damping_au=fit.sigma_damping_au,
+                                           band=m.name))
         if found:
             self._book(found, t0, t1)
 
@@ -609,8 +622,8 @@ class ModalTracker:
                      f"({e.method}, test point {e.test_point})", values=vals)
 
     def _check(self, tp: _TestPoint, e: ModalEstimate) -> list[Event]:
-        # (a second track of a band, "name#2", has no configured baseline)
-        m = next((m for m in self.config.modes if m.name == e.mode), None)
+        m = None if e.second_track else next(mm for mm in self.config.modes
+                                              if mm.name == e.band)
         if m is not None and (m.baseline_frequency_hz is not None
                               or m.baseline_damping is not None):
             base_f = m.baseline_frequency_hz if m.baseline_frequency_hz is not None else math.nan

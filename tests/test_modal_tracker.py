@@ -326,6 +326,8 @@ def test_two_modes_in_one_band_are_two_tracks_not_a_jump(upper_g):
     for e in p.modal.history:
         tracks.setdefault(e.mode, []).append(e.frequency_hz)
     assert set(tracks) == {"rotation", "rotation#2"}
+    assert {(e.band, e.second_track) for e in p.modal.history} == {("rotation", False),
+                                                                   ("rotation", True)}
     near = {name: {round(min((17.0, 24.0), key=lambda f0: abs(f0 - f))) for f in fs}
             for name, fs in tracks.items()}
     assert near["rotation"] != near["rotation#2"] and all(len(v) == 1 for v in near.values())
