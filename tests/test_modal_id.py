@@ -189,8 +189,9 @@ def test_a_decay_that_does_not_stand_out_of_the_random_response_is_not_used():
     only the mode's random response, and a weak rap's decay (5x the ambient rms) is held up
     by the random response under it; fitted as free decays they gave damping far below the
     truth. Both are refused (None) against the ambient record before the excitation; a rap
-    at 20x is used, and its damping is within 2 sigma of the truth in >= 88 % of 60
-    seeded trials while the 5x rap's estimates would sit low."""
+    at 20x is used, and its damping is within 2 sigma of the truth as often as honest
+    2-sigma intervals would be (binomial, 60 seeded trials), while the 5x rap's estimates
+    would sit low."""
     from telemetry_tools.modal_id import fit_decay_modes
 
     rng = np.random.default_rng(77)
@@ -212,11 +213,15 @@ def test_a_decay_that_does_not_stand_out_of_the_random_response_is_not_used():
         free = fit_decay_modes((y[1500:1800] + 5 * rap)[:, None], fs, [(f0, 0.04)],
                                min_ambient_ratio=0.0, **kw)[0]
         low_bias += free is not None and free.damping_ratio < z0
+    from scipy.stats import binom
+
     assert refused == 60
-    assert used_ok >= 53
-    # why the weak ones are refused: they come out low (39 of 60 below the truth; an
-    # unbiased estimate would put 30 +- 4 there)
-    assert low_bias >= 37
+    # 2-sigma intervals cover 95.4 %: at least the count 60 honest trials reach 99 % of
+    # the time
+    assert used_ok >= binom.ppf(0.01, 60, 0.954)
+    # why the weak ones are refused: they come out low, more often below the truth than
+    # an unbiased estimate would put there 95 % of the time (one-sided binomial test)
+    assert low_bias > binom.ppf(0.95, 60, 0.5)
 
 
 def test_ambient_sigma_holds_under_patchy_forcing():
