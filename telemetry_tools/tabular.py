@@ -244,10 +244,9 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
     # Validate the whole time column on the table's own grid first (irregular steps, drift).
     all_names = tuple(s.name for s in specs)
     per_block = int(block_samples or max(1, round(rate)))
-    blocks, err = _segment(path, time_name, t_ns, values, rate, group, all_names, per_block,
-                           row_of)
-    # (block ends round to whole ns, so adjacent blocks may be 1 ns apart)
-    one_segment = all(b.t0_ns - a.end_ns <= 1 for a, b in zip(blocks, blocks[1:]))
+    segments, err = _grid_segments(path, time_name, t_ns, rate, row_of)
+    starts = [int(t_ns[a]) for a, _ in segments]
+    one_segment = len(segments) == 1
     held = _held_columns(values) if split_held else {}
     notes: list[str] = []
     if held and not one_segment:
@@ -257,15 +256,17 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
     rates = {s.name: float(rate) for s in specs}
     descs = {s.name: s.description for s in specs}
     groups = {group: float(rate)}
-    if held:
+    if not held:
+        blocks = _blocks(group, starts, segments, values, rate, all_names, per_block)
+    else:
         classes: dict[tuple[int, int], list[int]] = {}
         for j, hp in held.items():
             classes.setdefault(hp, []).append(j)
         keep = [j for j in range(len(specs)) if j not in held]
         blocks = []
         if keep:
-            blocks, _ = _segment(path, time_name, t_ns, values[:, keep], rate, group,
-                                 tuple(all_names[j] for j in keep), per_block, row_of)
+            blocks = _blocks(group, starts, segments, values[:, keep], rate,
+                             tuple(all_names[j] for j in keep), per_block)
         else:
             del groups[group]
         for (h, phase), js in sorted(classes.items()):
@@ -286,11 +287,11 @@ def read_table(path: str | os.PathLike, *, mapping: UnitMapping | None = None,
                     notes.append(f"column(s) {[all_names[j] for j in first]}: the value of "
                                  f"the first {phase} row(s), held from before the table "
                                  "began, falls before the first update and is not carried")
+            # one segment (held columns are split only from a table without gaps), on
+            # the held rate's grid from the first update
             t0 = int(t_ns[0] + round(phase * 1e9 / rate))
-            tt = t0 + np.round(np.arange(len(sel)) * (1e9 / slow)).astype(np.int64)
-            sb, _ = _segment(path, time_name, tt, sel, slow, name,
-                             tuple(all_names[j] for j in js), max(1, round(slow)), row_of)
-            blocks.extend(sb)
+            blocks.extend(_blocks(name, [t0], [(0, len(sel))], sel, slow,
+                                  tuple(all_names[j] for j in js), max(1, round(slow))))
             for j in js:
                 rates[all_names[j]] = slow
                 descs[all_names[j]] = (descs[all_names[j]] + " " if descs[all_names[j]] else ""
@@ -790,9 +791,11 @@ def _infer_rate(path: Path, name: str, t_ns: np.ndarray, row_of) -> float:
     return float(rate)
 
 
-def _segment(path: Path, name: str, t_ns: np.ndarray, values: np.ndarray, rate: float,
-             group: str, channels: tuple[str, ...], per_block: int, row_of
-             ) -> tuple[list[Block], int]:
+def _grid_segments(path: Path, name: str, t_ns: np.ndarray, rate: float, row_of
+                   ) -> tuple[list[tuple[int, int]], int]:
+    """The table's stretches of samples on the ``rate`` grid (rows ``[a, b)``, split at
+    gaps of whole periods) and the largest time error against that grid; irregular steps
+    and drift are errors naming the row."""
     period = 1e9 / rate
     d = np.diff(t_ns)
     k = np.round(d / period)
@@ -805,12 +808,10 @@ def _segment(path: Path, name: str, t_ns: np.ndarray, values: np.ndarray, rate: 
                                "give --rate-hz if the inferred rate is wrong", row=row_of(i),
                                column=name)
     breaks = np.flatnonzero(k > 1) + 1
-    starts = np.concatenate([[0], breaks])
-    ends = np.concatenate([breaks, [len(t_ns)]])
-    blocks = []
+    segments = list(zip(np.concatenate([[0], breaks]).tolist(),
+                        np.concatenate([breaks, [len(t_ns)]]).tolist()))
     max_err = 0
-    seq = 0
-    for a, b in zip(starts, ends):
+    for a, b in segments:
         grid = t_ns[a] + np.round(np.arange(b - a) * period).astype(np.int64)
         dev = np.abs(t_ns[a:b] - grid)
         worst = int(np.argmax(dev))
@@ -820,10 +821,19 @@ def _segment(path: Path, name: str, t_ns: np.ndarray, values: np.ndarray, rate: 
                                    "the sample rate is not that; give the right --rate-hz",
                                    row=row_of(a + worst), column=name)
         max_err = max(max_err, int(dev[worst]))
+    return segments, max_err
+
+
+def _blocks(group: str, t0_ns: list[int], segments: list[tuple[int, int]],
+            values: np.ndarray, rate: float, channels: tuple[str, ...], per_block: int
+            ) -> list[Block]:
+    """Blocks of ``per_block`` samples of each segment, its times snapped to the grid from
+    the segment's first time ``t0_ns``."""
+    period = 1e9 / rate
+    blocks = []
+    for t_first, (a, b) in zip(t0_ns, segments):
         for s in range(a, b, per_block):
-            e = min(s + per_block, b)
-            t0 = int(t_ns[a] + round((s - a) * period))
-            blocks.append(Block(group, seq, t0, rate, channels, values[s:e]))
-            seq += 1
-    return blocks, max_err
+            blocks.append(Block(group, len(blocks), int(t_first + round((s - a) * period)),
+                                rate, channels, values[s:min(s + per_block, b)]))
+    return blocks
 
