@@ -529,7 +529,7 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer LCO and modal flights")
     ap.add_argument("--relaxed-cycles", type=int, default=LcoConfig().relaxed_cycles,
                     help="LCO detector: cycles of the relaxed frequency test (trade-off study)")
-    ap.add_argument("--no-modal", action="store_true", help="skip part 3")
+    ap.add_argument("--no-modal", action="store_true", help="skip parts 3 and 6 (modal)")
     ap.add_argument("--only-free", action="store_true", help="part 1 only")
     ap.add_argument("--seed-base", type=int, default=1000,
                     help="first seed of the LCO-free flights (another value: a fresh set)")

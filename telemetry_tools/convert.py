@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Sequence
@@ -113,8 +114,8 @@ def _tables_to_mcap(srcs: list[Path], dst: Path, *, units, group, rate_hz, time_
         # One mapping file may list the columns of every table; each table uses its own.
         m = mapping
         if m is not None and len(srcs) > 1:
-            m = type(m)(None, m.rate_hz,
-                        {c: v for c, v in m.channels.items() if c in headers[p]})
+            m = dataclasses.replace(m, channels={c: v for c, v in m.channels.items()
+                                                 if c in headers[p]})
         imports.append(read_table(p, mapping=m, group=group or g, rate_hz=rate_hz,
                                   time_column=time_column, columns=columns,
                                   split_held=split_held))

@@ -151,9 +151,12 @@ class Pipeline:
 
     def _notes(self, registry: ChannelRegistry, accel: tuple) -> list[str]:
         cfg = self.config
-        for what, names in (("[lco] channels", cfg.lco.channels if cfg.lco else None),
-                            ("[modal] channels", getattr(cfg.modal, "channels", None))):
-            missing = [c for c in (names or ()) if c not in registry]
+        # (config key, detector, its config or None)
+        watchers = [(k, w, c) for k, w, c in (("[lco] channels", "the LCO detector", cfg.lco),
+                                              ("[modal] channels", "the modal tracker",
+                                               cfg.modal)) if c is not None]
+        for what, _, c in watchers:
+            missing = [ch for ch in (c.channels or ()) if ch not in registry]
             if missing:
                 raise ConfigError(f"{what} {missing} are not in the stream; its accelerometers: "
                                   f"{list(accel)}")
@@ -162,10 +165,8 @@ class Pipeline:
             notes.append("no hinge-moment channel (quantity hinge_moment): no zero-crossing "
                          "detection and no near-zero band; LCO onsets cannot say whether the "
                          "surface was unloaded")
-        named = {c for c in ((cfg.lco.channels if cfg.lco else None) or ())} | {
-            c for c in (getattr(cfg.modal, "channels", None) or ())}
-        idle = [w for w, c in (("the LCO detector", cfg.lco), ("the modal tracker", cfg.modal))
-                if c is not None and not getattr(c, "channels", None)]
+        named = {ch for _, _, c in watchers for ch in (c.channels or ())}
+        idle = [w for _, w, c in watchers if not c.channels]
         if not accel and idle:
             notes.append("no accelerometer (quantity acceleration): " + " and ".join(idle)
                          + (" do" if len(idle) > 1 else " does") + " not run (name channels "
