@@ -201,7 +201,7 @@ def _background(t2, keep, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, delay):
 @njit(cache=True)
 def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
                   lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
-                  lp_skip, lp_head, lp_n, lp_delay):
+                  lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
     """Whether an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
     is a line standing alone (docs/detectors.md): its band above ``excess_min`` times its
     own background level (the rms envelope of its random response) times the common rise
@@ -225,6 +225,22 @@ def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_c
     excess = amp / own
     if excess <= excess_min:
         return False
+    # The sensor's noise floor (white: power in proportion to the band's width, so the
+    # least background power per Hz of centre among the channel's bands). A band whose
+    # background sat at the floor (the ground run, calm air) says nothing of how the
+    # turbulence drives it: the line's band must stand above it, or at least two of the
+    # other bands judged must (they then show that the turbulence is there and steady).
+    floor = p0 / w0 / fcs[tr]
+    if floor_ratio > 0:
+        for t2 in range(col.shape[0]):
+            if t2 != tr and col[t2] == col[tr] and own_coh[t2]:
+                p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip,
+                                     lp_head, lp_n, lg_p, lg_w, lp_delay[t2])
+                if w2 >= ready_w[t2] and p2 > 0:
+                    floor = min(floor, p2 / w2 / fcs[t2])
+    f2 = floor_ratio * floor_ratio
+    own_informed = floor_ratio <= 0 or p0 / w0 >= f2 * floor * fcs[tr]
+    informed = 0
     a_true = amp / max(_gain(sos, tr, f, fs), 1e-6)
     m = 0
     rises = np.empty(col.shape[0])
@@ -251,7 +267,9 @@ def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_c
             continue  # the line holds this band: it cannot show what the turbulence did
         rises[m] = math.sqrt((sh_p[t2] - leak * leak) / bg)
         m += 1
-    if m < 2:
+        if bg >= f2 * floor * fcs[t2]:
+            informed += 1
+    if m < 2 or not (own_informed or informed >= 2):
         return False
     # every other band within the regime; the line's excess against their common rise
     return rises[:m].max() <= regime_max and \
@@ -450,6 +468,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     coh_ratio = par[20]
     excess_min, regime_max, short_s = par[21], par[22], par[23]
     line_delay_s, line_bg_s, line_ready_s = par[24], par[25], par[26]
+    floor_ratio = par[27]
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
     rf = np.zeros((cap, 6))
@@ -639,7 +658,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                                 (ti - t_run0) / 1e9 + LINE_BUILD_UP_S, col, band_idx, band_lo,
                                 band_hi, fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos,
                                 fs, excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
-                                lp_delay)
+                                lp_delay, floor_ratio)
                         if line:
                             # a line standing alone: no run of coherence times is needed
                             n_coh = 1e-9  # > 0: still the evidence test, not the legacy rules

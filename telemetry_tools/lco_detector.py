@@ -122,6 +122,13 @@ class LcoConfig:
         older than the run judged and a second of build-up before it (a ring holds the last
         ``line_delay_s``, the longest such stretch), none from an LCO or an excitation; not
         used before ``line_ready_s`` of it.
+    line_floor_ratio : float
+        The line's band, or at least two of the other bands it is judged against, must
+        have held random response, not only sensor noise, before it: a background rms at
+        least this many times the channel's noise floor (white noise: power in proportion
+        to a band's width; the floor from the band with the least power per Hz). After a
+        ground run or calm air, where every band sat at the floor, a mode rising with the
+        turbulence would otherwise look like a line alone. 0: off.
     envelope_cv : float
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
@@ -176,6 +183,7 @@ class LcoConfig:
     line_delay_s: float = 4.0
     line_background_s: float = 30.0
     line_ready_s: float = 1.0
+    line_floor_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         bands = tuple(tuple(float(x) for x in b) for b in self.bands_hz)
@@ -231,6 +239,8 @@ class LcoConfig:
             (self.line_background_s > self.line_memory_s,
              f"line_background_s={self.line_background_s} must be > line_memory_s="
              f"{self.line_memory_s} s"),
+            (self.line_floor_ratio == 0 or self.line_floor_ratio >= 1,
+             f"line_floor_ratio={self.line_floor_ratio} must be 0 (off) or >= 1"),
             (0 < self.line_ready_s <= 3 * self.line_background_s,
              f"line_ready_s={self.line_ready_s} must be in (0, 3 x line_background_s] s"),
             (self.max_run_cycles >= max(self.min_cycles, self.relaxed_cycles),
@@ -324,7 +334,7 @@ class _GroupTracks:
                              config.coherence_max_ratio, config.line_excess,
                              config.line_regime_max, config.line_memory_s,
                              config.line_delay_s, config.line_background_s,
-                             config.line_ready_s])
+                             config.line_ready_s, config.line_floor_ratio])
         self.band_idx = np.array([b for _, b in self.tracks], dtype=np.int64)
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}

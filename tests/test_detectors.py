@@ -661,3 +661,18 @@ def test_a_line_standing_alone_is_declared_without_waiting_for_coherence_times()
     assert fast <= 2.0, fast
     assert not slow or delay(slow) > fast + 4.0, (fast, slow and delay(slow))
 
+
+
+def test_take_off_out_of_the_sensor_noise_is_not_a_line_standing_alone():
+    """Independent recording 1271 (tuning seeds): a ground run, then a 1.2 % mode at 7.9 Hz
+    rises out of the sensor noise with the turbulence while the bands far from it stay
+    near the noise floor. Judged against those, the mode's band rose alone, and the line
+    rule raised a false KNOCK IT OFF 1.9 s after take-off. Its band's background was the
+    sensor's noise floor (as every band's was on the ground), which says nothing of how
+    a mode there responds to turbulence: now no alarm (``line_floor_ratio = 0`` shows the
+    old behaviour)."""
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(1271, band_rms_g=0.3))
+    assert _evidence_onsets(rec, line_floor_ratio=0.0)
+    assert not _evidence_onsets(rec)
