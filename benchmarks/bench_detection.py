@@ -1,7 +1,7 @@
 """Detection benchmark: labelled synthetic flights through the detector pipeline.
 
     python benchmarks/bench_detection.py [--hours 10] [--quick] [--family both]
-        [--evidence] [--ind-seed-base N]
+        [--amplitude-rules] [--ind-seed-base N]
 
 1. **LCO-free set** (false alarms): scenario (a) - wind-up turns through zero hinge moment
    with log sweeps and raps, mass-balanced surface - flown again and again with new seeds
@@ -309,7 +309,7 @@ def print_independent(args, lco: LcoConfig) -> None:
     fa = independent_free(args.hours, lco, args.ind_seed_base)
     tuned = args.ind_seed_base < 100_000  # seeds 0-29, 500-519, 1000-1332, 50000-55007 tuned it
     print(f"4. Independent family (testgen/, seeds from {args.ind_seed_base}; "
-          f"{'among the seeds the LCO evidence test was tuned on (0-29, 500-519, 1000-1332, 50000-55007)' if tuned else 'held out: the evidence test was tuned on seeds 0-29, 500-519, 1000-1332 and 50000-55007'}):")
+          f"{'among the seeds the LCO evidence test was tuned on (0-29, 500-519, 1000-1332, 50000-55007, 100039)' if tuned else 'held out: the evidence test was tuned on seeds 0-29, 500-519, 1000-1332, 50000-55007 and 100039; 100000-159999 were measured before the last rules were added'}):")
     print(f"   LCO-free: {fa['recordings']} recordings, {fa['hours']:.2f} h: "
           f"{len(fa['alarms'])} false LCO alarms = {len(fa['alarms']) / fa['hours']:.3f} per hour "
           f"(target 0); detectors at {fa['hours'] * 3600 / fa['detector_s']:.0f}x real time")
@@ -537,9 +537,9 @@ def main(argv=None) -> None:
                     help="simulator/ flights (parts 1-3), the independent generator (part 4)")
     ap.add_argument("--ind-seed-base", type=int, default=100_000,
                     help="first seed of the independent family (< 100000: seeds used in tuning)")
-    ap.add_argument("--evidence", action="store_true",
-                    help="the LCO evidence test under evaluation (issue 11): a bank of narrow "
-                         "bands, 6 coherence times of steadiness, or a line standing alone")
+    ap.add_argument("--amplitude-rules", action="store_true",
+                    help="the LCO detector without its evidence test (issue 4's amplitude "
+                         "rules: coherence_times = 0, no bank), for comparison")
     ap.add_argument("--widened-hours", type=float, default=0.0,
                     help="hours of part 1w (scenario (a) widened as issue 11 asks; 0: skip)")
     ap.add_argument("--modal-hours", type=float, default=None,
@@ -548,7 +548,8 @@ def main(argv=None) -> None:
                     help="recordings of part 5 (slow zero crossings), each way; 0: skip")
     args = ap.parse_args(argv)
     lco = LcoConfig(relaxed_cycles=args.relaxed_cycles,
-                    **(dict(bank_per_octave=3, coherence_times=6.0) if args.evidence else {}))
+                    **(dict(bank_per_octave=0, coherence_times=0.0) if args.amplitude_rules
+                       else {}))
     t_all = time.perf_counter()
     if args.family in ("independent", "both"):
         if args.crossings:

@@ -19,6 +19,10 @@ STOPPED, GAP, INVALID, END_OF_DATA = 0, 1, 2, 3
 #: Seconds before a run that are kept out of the background of the line test: the LCO's
 #: build-up (testgen's rise times are 0.3-1 s) must not raise the bar it is judged against.
 LINE_BUILD_UP_S = 1.0
+#: A revival of the band's envelope autocorrelation magnitude by this much above its least
+#: value so far, to at least BEAT_LEVEL, is a beat of two modes (the estimate's own noise,
+#: about 1 / sqrt(300) per lag over the default memory, seldom rises that far).
+BEAT_RISE, BEAT_LEVEL = 0.15, 0.25
 
 
 def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
@@ -277,6 +281,107 @@ def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_c
 
 
 @njit(cache=True)
+def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
+                 lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring, lp_skip,
+                 lp_head, lp_n, lp_delay, floor_ratio):
+    """Whether a divergent oscillation (wide track ``tr``, ``amp_g`` g at ``f`` after growing
+    at every cycle) has grown out of the random response: in the bank band of its channel
+    that passes ``f`` best, it stands ``excess_min`` times above that band's background level
+    relative to the common rise of the other bands (:func:`_stands_alone`), or, where the
+    other bands cannot say (sensor noise, the line's own leakage), ``excess_min`` x
+    ``regime_max`` times above it. The envelope of a lightly damped mode's random response
+    rises steadily out of each fade for a fraction of its coherence time, by 1.5 times or
+    more; it seldom reaches twice its rms level. True when the channel has no bank."""
+    best, g_best = -1, 0.0
+    for t2 in range(col.shape[0]):
+        if col[t2] == col[tr] and own_coh[t2]:
+            g2 = _gain(sos, t2, f, fs)
+            if g2 > g_best:
+                best, g_best = t2, g2
+    if best < 0:
+        return True
+    amp = amp_g * g_best
+    if _stands_alone(best, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
+                     lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
+                     lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
+        return True
+    p0, w0 = _background(best, int(math.ceil(run_s * fcs[best])), lp_ring, lp_skip, lp_head,
+                         lp_n, lg_p, lg_w, lp_delay[best])
+    if w0 < ready_w[best] or p0 <= 0:
+        return True  # no background yet: the amplitude rules decide, as before the bank
+    return amp > excess_min * regime_max * 2.0 * math.sqrt(p0 / w0)
+
+
+@njit(cache=True)
+def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cyc_peak, cyc_n,
+                     cyc_head, sos, fs, fcs, lg_p, lg_w, ready_w, lp_ring, lp_skip, lp_head,
+                     lp_n, lp_delay, lock_tol, cv_max, excess_min, m2, phase_r):
+    """Whether an oscillation at ``f`` (its run began at ``t_run0``, peak
+    ``amp`` on bank track ``tr``) carries a phase-locked harmonic: another bank track of
+    the channel whose band passes 2f or 3f (gain >= 0.7) ran through the same stretch at
+    exactly h x f (mean frequency within ``lock_tol``, cycle peaks' coefficient of variation
+    at most ``cv_max``, at least h x ``m2`` - 2 cycles, each starting at the same phase of
+    the fundamental: the mean resultant of h x the fundamental's phase at their starts at
+    least ``phase_r``), more than
+    ``excess_min`` times its own background level, while the fundamental also stands that
+    far above its own.
+
+    A linear mode's random response has no harmonics, and two modes would have to sit at
+    a ratio of 2 or 3 to within ``lock_tol`` and keep their phases together; the harmonics
+    of a nonlinear (freeplay) LCO fill the bank, so that such a line never stands alone.
+    The harmonic's band also passes the neighbouring harmonics (a freeplay's 5th, 7th), so
+    its single periods are not steady; the phase test is what holds it to h x f.
+    """
+    p0, w0 = _background(tr, int(math.ceil(run_s * fcs[tr])), lp_ring, lp_skip, lp_head, lp_n,
+                         lg_p, lg_w, lp_delay[tr])
+    if w0 < ready_w[tr] or p0 <= 0 or amp <= excess_min * 2.0 * math.sqrt(p0 / w0):
+        return False
+    K = cyc_t0.shape[1]
+    for h in range(2, 4):
+        for t2 in range(col.shape[0]):
+            if t2 == tr or col[t2] != col[tr] or not own_coh[t2] or \
+                    _gain(sos, t2, h * f, fs) < 0.7:
+                continue
+            c = 0
+            while c < cyc_n[t2] and cyc_t0[t2, (cyc_head[t2] - 1 - c) % K] >= t_run0:
+                c += 1
+            if c < max(3, h * m2 - 2):
+                continue
+            q_first = (cyc_head[t2] - c) % K
+            q_last = (cyc_head[t2] - 1) % K
+            span = cyc_t1[t2, q_last] - cyc_t0[t2, q_first]
+            if span <= 0 or abs(c * 1e9 / span / (h * f) - 1.0) > lock_tol:
+                continue
+            pk = np.empty(c)
+            for k in range(c):
+                pk[k] = cyc_peak[t2, (q_first + k) % K]
+            a2 = pk.mean()
+            if a2 <= 0 or pk.std() / a2 > cv_max:
+                continue
+            # phase lock: each harmonic cycle starts at the same phase of the fundamental's
+            # (h x its fractional cycle count, from the fundamental's own crossings); two
+            # modes' random responses drift apart within a coherence time
+            cr, ci = 0.0, 0.0
+            j = 0
+            for k in range(c):
+                tk = cyc_t0[t2, (q_first + k) % K]
+                while j < m2 - 1 and cyc_t1[tr, (cyc_head[tr] - m2 + j) % K] <= tk:
+                    j += 1
+                q = (cyc_head[tr] - m2 + j) % K
+                a, b = cyc_t0[tr, q], cyc_t1[tr, q]
+                ph = 2.0 * math.pi * h * (j + (tk - a) / (b - a))
+                cr += math.cos(ph)
+                ci += math.sin(ph)
+            if math.sqrt(cr * cr + ci * ci) / c < phase_r:
+                continue
+            p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip,
+                                 lp_head, lp_n, lg_p, lg_w, lp_delay[t2])
+            if w2 >= ready_w[t2] and p2 > 0 and a2 > excess_min * 2.0 * math.sqrt(p2 / w2):
+                return True
+    return False
+
+
+@njit(cache=True)
 def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_ratio):
     """Cycles over which the band's random response stays coherent: the longest lag at
     which the magnitude of its complex envelope's autocorrelation is still above 1/e
@@ -294,10 +399,18 @@ def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_rat
     last = 0.0
     prev = 1.0
     run = 1  # consecutive lags above 1/e (lag 0 is)
+    low = 1.0  # the least |r| so far
     for k in range(1, L + 1):
         if s_e[tr, k] <= 0:
             break
         r = math.sqrt(s_re[tr, k] ** 2 + s_im[tr, k] ** 2) / s_e[tr, k]
+        low = min(low, r)
+        if r >= BEAT_LEVEL and r - low >= BEAT_RISE:
+            # a beat that does not climb back to 1/e: two modes share the band and the
+            # drop to the first null says nothing of the more coherent one, which may hold
+            # a third of the power (independent seed 1092: 2.8 cycles measured in a band
+            # holding modes of 4.3 and 12.7); as in a wide band, the default
+            return default
         if r >= e:
             run += 1
         else:
@@ -435,7 +548,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
               in_bad, bad_t0, settle, restart, lco_gain,
               z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, sh_p, sh_ok,
               lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, acc_re, acc_im, acc_n, acc_seg,
-              rot_re, rot_im, div_track, own_coh, band_idx):
+              rot_re, rot_im, div_track, own_coh, band_idx, settle_ns):
     """Records (int part: kind, track, t_ns, aux; float part: 6 values) of one block.
 
     ``par``: samples per background segment, k_sigma, abs_limit_g, min_amplitude_g,
@@ -469,6 +582,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     excess_min, regime_max, short_s = par[21], par[22], par[23]
     line_delay_s, line_bg_s, line_ready_s = par[24], par[25], par[26]
     floor_ratio = par[27]
+    lock_tol, harm_excess, div_excess, harm_r = par[28], par[29], par[30], par[31]
     cap = T * (n // 300 + 32)
     ri = np.zeros((cap, 5), np.int64)
     rf = np.zeros((cap, 6))
@@ -527,10 +641,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
             # band-pass: cascaded biquads, transposed direct form II
             v = x[i, j]
             if restart[tr]:
-                # from rest at this sample; the cycles of the next 1/band_lo (the slowest
-                # pole's transient, < 1 % by then) are not used
+                # from rest at this sample; the cycles of the next settle_ns (the slowest
+                # pole's transient down to 1 %, at least 1/band_lo) are not used
                 restart[tr] = False
-                settle[tr] = ti + np.int64(1e9 / band_lo[tr])
+                settle[tr] = ti + settle_ns[tr]
                 for s in range(S):
                     zi[tr, s, 0] = zi0[tr, s, 0] * v
                     zi[tr, s, 1] = zi0[tr, s, 1] * v
@@ -647,18 +761,38 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                             a_now += cyc_peak[tr, (cyc_head[tr] - 1 - k) % K]
                         a_now /= n_a
                         line = False
-                        if coh_times > 0 and own_coh[tr] and excess_min > 0 and \
-                                cyc_n[tr] >= M2:
+                        if coh_times > 0 and own_coh[tr] and cyc_n[tr] >= M2:
                             t_run0 = cyc_t0[tr, (cyc_head[tr] - M2) % K]
-                            span = cyc_t1[tr, (cyc_head[tr] - 1) % K] - t_run0
+                            for k in range(M2):
+                                q = (cyc_head[tr] - M2 + k) % K
+                                periods[k] = (cyc_t1[tr, q] - cyc_t0[tr, q]) / 1e9
+                            # the mean frequency of the cycles (a hole's settling leaves
+                            # some out, so the run's span would read it low)
+                            f_run = M2 / periods[:M2].sum()
                             # the run and its build-up stay out of the background it is
                             # judged against
-                            line = span > 0 and _stands_alone(
-                                tr, M2 * 1e9 / span, a_now,
-                                (ti - t_run0) / 1e9 + LINE_BUILD_UP_S, col, band_idx, band_lo,
-                                band_hi, fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos,
-                                fs, excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
-                                lp_delay, floor_ratio)
+                            run_s = (ti - t_run0) / 1e9 + LINE_BUILD_UP_S
+                            if excess_min > 0:
+                                line = _stands_alone(
+                                    tr, f_run, a_now, run_s, col, band_idx, band_lo, band_hi,
+                                    fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs,
+                                    excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
+                                    lp_delay, floor_ratio)
+                            if not line:
+                                # the oscillation already declared on another track (another
+                                # channel, a neighbouring band): the evidence was the
+                                # oscillation's, and this track sees the same one
+                                for t2 in range(T):
+                                    if t2 != tr and in_lco[t2] and \
+                                            abs(f_run / lco_f[t2] - 1.0) < 0.05:
+                                        line = True
+                                        break
+                            if not line and lock_tol > 0:
+                                line = _locked_harmonic(
+                                    tr, f_run, a_now, t_run0, run_s, col, own_coh, cyc_t0,
+                                    cyc_t1, cyc_peak, cyc_n, cyc_head, sos, fs, fcs, lg_p,
+                                    lg_w, ready_w, lp_ring, lp_skip, lp_head, lp_n, lp_delay,
+                                    lock_tol, 2.0 * env_cv, harm_excess, M2, harm_r)
                         if line:
                             # a line standing alone: no run of coherence times is needed
                             n_coh = 1e-9  # > 0: still the evidence test, not the legacy rules
@@ -688,6 +822,16 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                                     tr, res[1], res[2], n_use, col, cyc_t0, cyc_t1, cyc_peak,
                                     cyc_n, cyc_head, period_tol, sos, fs, in_lco, lco_f):
                                 continue  # the fundamental's track declares it
+                            if res[0] and res[6] and coh_times > 0 and div_excess > 0 and \
+                                    not _grows_alone(tr, res[1], res[2],
+                                                     (ti - cyc_t0[tr, q0]) / 1e9
+                                                     + LINE_BUILD_UP_S, col, band_idx,
+                                                     band_lo, band_hi, fcs, own_coh, lg_p,
+                                                     lg_w, ready_w, sh_p, sh_ok, sos, fs,
+                                                     div_excess, regime_max, lp_ring,
+                                                     lp_skip, lp_head, lp_n, lp_delay,
+                                                     floor_ratio):
+                                continue  # random response rising out of a fade
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
                                 _, f, amp, background, sf, sa, divergent, gn = res
                                 lco_gain[tr] = gn

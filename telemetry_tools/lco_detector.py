@@ -14,8 +14,13 @@ declared when, over the last ``min_cycles`` cycles,
 * the envelope is steady (coefficient of variation of the cycle peaks below
   ``envelope_cv``): an LCO; or it grows at every cycle, by ``growth_factor`` in all: a
   divergent oscillation (flutter, or an LCO building up), which is reported at once,
-* and the amplitude exceeds ``k_sigma`` times the background at the start of the run or
-  the absolute limit ``abs_limit_g``,
+* and the amplitude exceeds ``k_sigma`` times the background at the start of the run (or,
+  with the evidence test off, the absolute limit ``abs_limit_g``),
+* and (the evidence test, on by default; docs/detectors.md) the oscillation is shown to be
+  self-sustained rather than the random response of a damped mode: steady for
+  ``coherence_times`` coherence times of its narrow band's random response, or, after
+  ``relaxed_cycles`` steady cycles, a line standing alone above the other bands or carrying
+  a phase-locked harmonic; a divergent one must have grown out of the random response,
 
 and no known excitation (the FCS command channel) was active during the run or its
 ring-down. One oscillation is one event: the tracks (channel x band) in LCO at the same
@@ -71,8 +76,10 @@ class LcoConfig:
     k_sigma : float
         Amplitude threshold in multiples of the background rms.
     abs_limit_g : float
-        A divergent oscillation above this amplitude (g) alarms whatever the background;
-        no amplitude alone declares an LCO.
+        With the evidence test off, an oscillation above this amplitude (g) qualifies
+        whatever the background. With it on (the default) no amplitude alone declares an
+        LCO, and a divergent oscillation must also have grown out of the random response
+        (``divergent_excess``).
     min_amplitude_g : float
         Never declared below this amplitude (g).
     min_cycles : int
@@ -87,11 +94,11 @@ class LcoConfig:
     coherence_times : float
         How many coherence times of the band's own random response an LCO must stay
         steady (frequency and envelope) for: narrow-band random response does so for
-        about one (docs/detectors.md: the evidence test). 0 (the default while issue 11 is
-        open): off, the amplitude rules of issue 4 (an oscillation above ``abs_limit_g``
-        qualifies whatever the background), which raise false alarms on the random
-        response of a lightly damped mode. 6 with ``bank_per_octave = 3``: the evidence
-        test under evaluation.
+        about one (docs/detectors.md: the evidence test). Default 6, with the bank
+        (``bank_per_octave = 3``) that measures it. 0: off, the amplitude rules of issue 4
+        (an oscillation above ``abs_limit_g`` qualifies whatever the background), which
+        raise false alarms on the random response of a lightly damped mode (about 17 an
+        hour on the independent family).
     coherence_lag_max, coherence_memory_cycles, coherence_delay_cycles : int, float, int
         The coherence time is the lag (cycles, up to ``coherence_lag_max``) at which the
         magnitude of the autocorrelation of the band's complex envelope (one sample a cycle)
@@ -129,6 +136,23 @@ class LcoConfig:
         to a band's width; the floor from the band with the least power per Hz). After a
         ground run or calm air, where every band sat at the floor, a mode rising with the
         turbulence would otherwise look like a line alone. 0: off.
+    harmonic_lock_tolerance, harmonic_phase_r, harmonic_excess : float, float, float
+        Nor does an LCO that carries a phase-locked harmonic: a bank band passing 2f or 3f
+        ran through the same stretch at h x f to within ``harmonic_lock_tolerance`` (mean
+        frequency), steadily (cycle peaks within twice ``envelope_cv``), each of its cycles
+        starting at the same phase of the fundamental (mean resultant length of h x the fundamental's phase at their starts
+        at least ``harmonic_phase_r``), and both it and the fundamental stand more than
+        ``harmonic_excess`` times above their bands' background levels. A linear mode's
+        random response has no harmonics; a freeplay LCO's fill the bank, so that it never
+        stands alone. 0: off.
+    divergent_excess : float
+        With the evidence test on, a divergent oscillation alarms at once only when it has
+        grown out of the random response: in the bank band passing its frequency best it
+        stands this many times above the band's background level relative to the other
+        bands' common rise (as ``line_excess``), or, where they cannot say, this times
+        ``line_regime_max`` above it. The envelope of a lightly damped mode's random
+        response rises at every cycle out of each fade, by 1.5 times within a coherence
+        time. 0: off.
     envelope_cv : float
         Largest coefficient of variation of the cycle peaks of an LCO.
     background_s : float
@@ -152,7 +176,7 @@ class LcoConfig:
     channels: tuple[str, ...] | None = None
     bands_hz: tuple[tuple[float, float], ...] = ((4.0, 40.0),)
     bank_hz: tuple[float, float] = (4.0, 40.0)
-    bank_per_octave: int = 0
+    bank_per_octave: int = 3
     k_sigma: float = 6.0
     abs_limit_g: float = 0.5
     min_amplitude_g: float = 0.02
@@ -169,7 +193,7 @@ class LcoConfig:
     end_fraction: float = 0.5
     growth_factor: float = 1.5
     filter_order: int = 4
-    coherence_times: float = 0.0
+    coherence_times: float = 6.0
     coherence_lag_max: int = 60
     coherence_memory_cycles: float = 300.0
     coherence_delay_cycles: int = 40
@@ -184,6 +208,10 @@ class LcoConfig:
     line_background_s: float = 30.0
     line_ready_s: float = 1.0
     line_floor_ratio: float = 2.0
+    harmonic_lock_tolerance: float = 0.005
+    harmonic_excess: float = 4.0
+    harmonic_phase_r: float = 0.9
+    divergent_excess: float = 4.0
 
     def __post_init__(self) -> None:
         bands = tuple(tuple(float(x) for x in b) for b in self.bands_hz)
@@ -241,6 +269,13 @@ class LcoConfig:
              f"{self.line_memory_s} s"),
             (self.line_floor_ratio == 0 or self.line_floor_ratio >= 1,
              f"line_floor_ratio={self.line_floor_ratio} must be 0 (off) or >= 1"),
+            (0 <= self.harmonic_lock_tolerance < 0.05,
+             f"harmonic_lock_tolerance={self.harmonic_lock_tolerance} must be in [0, 0.05)"),
+            (self.harmonic_excess >= 1, f"harmonic_excess={self.harmonic_excess} must be >= 1"),
+            (0 <= self.harmonic_phase_r <= 1,
+             f"harmonic_phase_r={self.harmonic_phase_r} must be in [0, 1]"),
+            (self.divergent_excess == 0 or self.divergent_excess >= 1,
+             f"divergent_excess={self.divergent_excess} must be 0 (off) or >= 1"),
             (0 < self.line_ready_s <= 3 * self.line_background_s,
              f"line_ready_s={self.line_ready_s} must be in (0, 3 x line_background_s] s"),
             (self.max_run_cycles >= max(self.min_cycles, self.relaxed_cycles),
@@ -298,6 +333,12 @@ class LcoState:
     end_ns: int | None = None
 
 
+def _settle_s(sos: np.ndarray, rate_hz: float) -> float:
+    """Time (s) for the slowest pole of a cascade of biquads to decay to 1 %."""
+    r = max(abs(p) for sec in sos for p in np.roots(sec[3:]))
+    return math.log(100.0) / (-math.log(r) * rate_hz) if 0 < r < 1 else 0.0
+
+
 class _GroupTracks:
     """Compiled-kernel state of the tracks (channel x band) of one channel group."""
 
@@ -334,8 +375,15 @@ class _GroupTracks:
                              config.coherence_max_ratio, config.line_excess,
                              config.line_regime_max, config.line_memory_s,
                              config.line_delay_s, config.line_background_s,
-                             config.line_ready_s, config.line_floor_ratio])
+                             config.line_ready_s, config.line_floor_ratio,
+                             config.harmonic_lock_tolerance, config.harmonic_excess,
+                             config.divergent_excess, config.harmonic_phase_r])
         self.band_idx = np.array([b for _, b in self.tracks], dtype=np.int64)
+        # after a hole the filter restarts from rest: its cycles are not used until its
+        # slowest pole has decayed to 1 % (a half-octave band rings for several periods,
+        # far longer than the 1 / band-low that serves the wide band)
+        self.settle_ns = np.array([int(1e9 * max(1.0 / lo, _settle_s(s, rate_hz)))
+                                   for s, lo in zip(sos, self.band_lo)], dtype=np.int64)
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
 
@@ -413,7 +461,8 @@ class LcoDetector:
         st = g.state
         ri, rf = lco_block(x, bad, t, gap_ns, t_gap, g.col, g.sos, g.zi0, g.band_lo,
                            g.band_hi, g.par, exc, int(c.excitation_ringdown_s * 1e9),
-                           *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh, g.band_idx)
+                           *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh, g.band_idx,
+                           g.settle_ns)
         if len(t):
             self._last_t[key] = int(t[-1])
         # the kernel reports track by track; episodes are formed in data-time order (an
