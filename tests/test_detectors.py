@@ -644,6 +644,15 @@ def test_evidence_test_declares_an_lco_at_its_fundamental_not_its_third_harmonic
     assert 39e9 <= on[0].t_ns <= 70e9
 
 
+def _declared_after_80_percent(rec, onsets, f_hz):
+    """Seconds from the inserted LCO's reaching 80 % of its amplitude to the declaration of
+    the one onset, which must be at ``f_hz``."""
+    iv = rec.truth.lco_intervals[0]
+    assert len(onsets) == 1 and onsets[0].value("frequency").value == pytest.approx(f_hz, rel=0.03)
+    on = onsets[0]
+    return (on.t_ns + on.value("declared_after").value * 1e9 - iv["t_ref_ns"]) / 1e9
+
+
 def _evidence_onsets(rec, **extra):
     cfg = PipelineConfig(lco=LcoConfig(**EVIDENCE, **extra))
     return [e for e in Pipeline(rec.registry, cfg).run(rec.blocks) if e.kind.value == "lco_onset"]
@@ -664,16 +673,10 @@ def test_a_line_standing_alone_is_declared_without_waiting_for_coherence_times()
                          modes=(Mode(5.0, 0.02, 0.05, 0.02), Mode(25.0, 0.02, 0.05, 0.02)),
                          turbulence=Turbulence(sigma_log=0.5, patch_time_s=8.0), lcos=(li,))
     rec = generate(spec)
-    iv = rec.truth.lco_intervals[0]
-
-    def delay(on):
-        assert len(on) == 1 and on[0].value("frequency").value == pytest.approx(11.0, rel=0.03)
-        return (on[0].t_ns + on[0].value("declared_after").value * 1e9 - iv["t_ref_ns"]) / 1e9
-
-    fast = delay(_evidence_onsets(rec))
+    fast = _declared_after_80_percent(rec, _evidence_onsets(rec), 11.0)
     slow = _evidence_onsets(rec, line_excess=0.0)
     assert fast <= 2.0, fast
-    assert not slow or delay(slow) > fast + 4.0, (fast, slow and delay(slow))
+    assert not slow or _declared_after_80_percent(rec, slow, 11.0) > fast + 4.0, (fast, slow)
 
 
 
@@ -707,15 +710,10 @@ def test_an_lco_with_a_phase_locked_harmonic_is_declared_without_waiting_for_coh
     spec = RecordingSpec(seed=41, duration_s=40.0, modes=(Mode(16.0, 0.03, 0.005, 0.002),),
                          lcos=(li,))
     rec = generate(spec)
-    iv = rec.truth.lco_intervals[0]
-
-    def delay(on):
-        assert len(on) == 1 and on[0].value("frequency").value == pytest.approx(7.0, rel=0.03)
-        return (on[0].t_ns + on[0].value("declared_after").value * 1e9 - iv["t_ref_ns"]) / 1e9
-
-    fast = delay(_evidence_onsets(rec))
+    fast = _declared_after_80_percent(rec, _evidence_onsets(rec), 7.0)
     assert fast <= 2.5, fast
-    assert delay(_evidence_onsets(rec, harmonic_lock_tolerance=0.0)) > fast + 4.0
+    slow = _evidence_onsets(rec, harmonic_lock_tolerance=0.0)
+    assert _declared_after_80_percent(rec, slow, 7.0) > fast + 4.0
 
 
 def test_two_modes_at_three_to_one_are_not_a_phase_locked_harmonic():
