@@ -203,11 +203,12 @@ def _background(t2, keep, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, delay):
 
 
 @njit(cache=True)
-def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
+def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
                   lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
                   lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
-    """Whether an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
-    is a line standing alone (docs/detectors.md): its band above ``excess_min`` times its
+    """1 if an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
+    is a line standing alone, 0 if it is not, -1 if the other bands cannot say (fewer than
+    two usable, or none above the noise floor) or its own background is not ready (docs/detectors.md): its band above ``excess_min`` times its
     own background level (the rms envelope of its random response) times the common rise
     of the channel's other bands, none of which has risen more than ``regime_max``.
 
@@ -224,11 +225,11 @@ def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_c
     p0, w0 = _background(tr, int(math.ceil(run_s * fcs[tr])), lp_ring, lp_skip, lp_head, lp_n,
                          lg_p, lg_w, lp_delay[tr])
     if w0 < ready_w[tr] or p0 <= 0:
-        return False
+        return -1
     own = 2.0 * math.sqrt(p0 / w0)
     excess = amp / own
     if excess <= excess_min:
-        return False
+        return 0
     # The sensor's noise floor (white: power in proportion to the band's width, so the
     # least background power per Hz of centre among the channel's bands). A band whose
     # background sat at the floor (the ground run, calm air) says nothing of how the
@@ -274,10 +275,20 @@ def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_c
         if bg >= f2 * floor * fcs[t2]:
             informed += 1
     if m < 2 or not (own_informed or informed >= 2):
-        return False
+        return -1
     # every other band within the regime; the line's excess against their common rise
-    return rises[:m].max() <= regime_max and \
-        excess > excess_min * max(np.median(rises[:m]), 1.0)
+    return 1 if rises[:m].max() <= regime_max and \
+        excess > excess_min * max(np.median(rises[:m]), 1.0) else 0
+
+
+@njit(cache=True)
+def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
+                  lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
+                  lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
+    """Whether :func:`_alone_verdict` finds a line standing alone."""
+    return _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh,
+                          lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
+                          lp_ring, lp_skip, lp_head, lp_n, lp_delay, floor_ratio) == 1
 
 
 @njit(cache=True)
@@ -301,10 +312,11 @@ def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     if best < 0:
         return True
     amp = amp_g * g_best
-    if _stands_alone(best, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
-                     lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
-                     lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
-        return True
+    v = _alone_verdict(best, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh,
+                       lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
+                       lp_ring, lp_skip, lp_head, lp_n, lp_delay, floor_ratio)
+    if v >= 0:
+        return v == 1  # judged against the other bands (a patch that raised them: no)
     p0, w0 = _background(best, int(math.ceil(run_s * fcs[best])), lp_ring, lp_skip, lp_head,
                          lp_n, lg_p, lg_w, lp_delay[best])
     if w0 < ready_w[best] or p0 <= 0:
@@ -348,8 +360,11 @@ def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cy
             if c < max(3, h * m2 - 2):
                 continue
             q_first = (cyc_head[t2] - c) % K
-            q_last = (cyc_head[t2] - 1) % K
-            span = cyc_t1[t2, q_last] - cyc_t0[t2, q_first]
+            # the mean frequency of its cycles (a bridged hole's settling leaves some out)
+            span = 0
+            for k in range(c):
+                q = (q_first + k) % K
+                span += cyc_t1[t2, q] - cyc_t0[t2, q]
             if span <= 0 or abs(c * 1e9 / span / (h * f) - 1.0) > lock_tol:
                 continue
             pk = np.empty(c)
@@ -369,7 +384,7 @@ def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cy
                     j += 1
                 q = (cyc_head[tr] - m2 + j) % K
                 a, b = cyc_t0[tr, q], cyc_t1[tr, q]
-                ph = 2.0 * math.pi * h * (j + (tk - a) / (b - a))
+                ph = 2.0 * math.pi * h * (j + (tk - a) / max(b - a, 1))
                 cr += math.cos(ph)
                 ci += math.sin(ph)
             if math.sqrt(cr * cr + ci * ci) / c < phase_r:
@@ -386,7 +401,9 @@ def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_rat
     """Cycles over which the band's random response stays coherent: the longest lag at
     which the magnitude of its complex envelope's autocorrelation is still above 1/e
     (interpolated; the longest, not the first: two modes in a band beat, and the null must
-    be the more coherent one). ``default`` until the background holds ``ready`` effective
+    be the more coherent one), and at least ``default`` when the magnitude revives by
+    BEAT_RISE to BEAT_LEVEL after a null (a beat that need not climb back to 1/e).
+    ``default`` until the background holds ``ready`` effective
     samples, and when the oscillation judged (peak ``amp``) is more than ``max_ratio``
     times the background's level: a background of another regime (the ground run, before
     the turbulence) says nothing of the random response now."""
@@ -400,17 +417,17 @@ def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_rat
     prev = 1.0
     run = 1  # consecutive lags above 1/e (lag 0 is)
     low = 1.0  # the least |r| so far
+    beat = False
     for k in range(1, L + 1):
         if s_e[tr, k] <= 0:
             break
         r = math.sqrt(s_re[tr, k] ** 2 + s_im[tr, k] ** 2) / s_e[tr, k]
         low = min(low, r)
-        if r >= BEAT_LEVEL and r - low >= BEAT_RISE:
-            # a beat that does not climb back to 1/e: two modes share the band and the
-            # drop to the first null says nothing of the more coherent one, which may hold
-            # a third of the power (independent seed 1092: 2.8 cycles measured in a band
-            # holding modes of 4.3 and 12.7); as in a wide band, the default
-            return default
+        # a beat: two modes share the band, and the drop to the first null says nothing
+        # of the more coherent one, which may hold a third of the power without climbing
+        # back to 1/e (independent seed 1092: 2.8 cycles measured in a band holding modes
+        # of 4.3 and 12.7); then at least the default, as in a wide band
+        beat = beat or (r >= BEAT_LEVEL and r - low >= BEAT_RISE)
         if r >= e:
             run += 1
         else:
@@ -422,7 +439,7 @@ def coherence_cycles(tr, s_re, s_im, s_w, s_e, s_n, ready, default, amp, max_rat
         prev = r
     if run >= 3 or run == L + 1:
         last = float(L)
-    return max(last, 1.0)
+    return max(last, default) if beat else max(last, 1.0)
 
 
 @njit(cache=True)

@@ -14,8 +14,9 @@ declared when, over the last ``min_cycles`` cycles,
 * the envelope is steady (coefficient of variation of the cycle peaks below
   ``envelope_cv``): an LCO; or it grows at every cycle, by ``growth_factor`` in all: a
   divergent oscillation (flutter, or an LCO building up), which is reported at once,
-* and the amplitude exceeds ``k_sigma`` times the background at the start of the run (or,
-  with the evidence test off, the absolute limit ``abs_limit_g``),
+* and the amplitude exceeds ``k_sigma`` times the background at the start of the run or
+  the absolute limit ``abs_limit_g`` (with the evidence test on, only a divergent run may
+  qualify on that limit, and it must still have grown out of the random response),
 * and (the evidence test, on by default; docs/detectors.md) the oscillation is shown to be
   self-sustained rather than the random response of a damped mode: steady for
   ``coherence_times`` coherence times of its narrow band's random response, or, after
@@ -29,8 +30,8 @@ frequency (within 5 %) form one *episode*; its first declaration raises the ``lc
 episode's one ``lco_end`` comes when its last channel ends, naming every channel in it,
 the largest first. A hole in the data (a gap between blocks, or masked samples) of up to
 ``gap_bridge_s`` keeps the run of cycles (the filter restarts from rest at the first good
-sample, and the cycles of the next 1/band-low seconds, its settling, are not used): a lost
-telemetry packet does not end an LCO or delay its declaration. Amplitudes are in g at the
+sample, and the cycles of its settling, until its slowest pole has decayed to 1 %, are not
+used): a lost telemetry packet does not end an LCO or delay its declaration. Amplitudes are in g at the
 LCO frequency (divided by the band-pass gain there). Saturated samples are used (the
 pipeline passes only NaN, spikes and stuck samples as holes): a clipped oscillation still
 crosses zero, and its amplitude is then a lower bound. Longer
@@ -78,8 +79,8 @@ class LcoConfig:
     abs_limit_g : float
         With the evidence test off, an oscillation above this amplitude (g) qualifies
         whatever the background. With it on (the default) no amplitude alone declares an
-        LCO, and a divergent oscillation must also have grown out of the random response
-        (``divergent_excess``).
+        LCO: a divergent run above it qualifies only if it has also grown out of the random
+        response (``divergent_excess``).
     min_amplitude_g : float
         Never declared below this amplitude (g).
     min_cycles : int
@@ -140,11 +141,12 @@ class LcoConfig:
         Nor does an LCO that carries a phase-locked harmonic: a bank band passing 2f or 3f
         ran through the same stretch at h x f to within ``harmonic_lock_tolerance`` (mean
         frequency), steadily (cycle peaks within twice ``envelope_cv``), each of its cycles
-        starting at the same phase of the fundamental (mean resultant length of h x the fundamental's phase at their starts
-        at least ``harmonic_phase_r``), and both it and the fundamental stand more than
-        ``harmonic_excess`` times above their bands' background levels. A linear mode's
-        random response has no harmonics; a freeplay LCO's fill the bank, so that it never
-        stands alone. 0: off.
+        starting at the same phase of the fundamental (mean resultant length of h x the
+        fundamental's phase at their starts at least ``harmonic_phase_r``), and both it and
+        the fundamental stand more than ``harmonic_excess`` times above their bands'
+        background levels. A linear mode's random response has no harmonics; a freeplay
+        LCO's fill the bank, so that it never stands alone. ``harmonic_lock_tolerance = 0``:
+        off (``harmonic_phase_r = 0`` only drops the phase test).
     divergent_excess : float
         With the evidence test on, a divergent oscillation alarms at once only when it has
         grown out of the random response: in the bank band passing its frequency best it
@@ -278,6 +280,11 @@ class LcoConfig:
              f"divergent_excess={self.divergent_excess} must be 0 (off) or >= 1"),
             (0 < self.line_ready_s <= 3 * self.line_background_s,
              f"line_ready_s={self.line_ready_s} must be in (0, 3 x line_background_s] s"),
+            (self.harmonic_lock_tolerance == 0
+             or self.max_run_cycles >= 3 * self.relaxed_cycles - 2,
+             f"max_run_cycles={self.max_run_cycles} must be >= 3 x relaxed_cycles - 2 = "
+             f"{3 * self.relaxed_cycles - 2} (a 3rd harmonic's cycles over the run) while "
+             f"harmonic_lock_tolerance={self.harmonic_lock_tolerance} is on"),
             (self.max_run_cycles >= max(self.min_cycles, self.relaxed_cycles),
              f"max_run_cycles={self.max_run_cycles} must be >= relaxed_cycles and min_cycles"),
         ])

@@ -418,7 +418,8 @@ def test_forced_response_to_many_dwells_is_never_an_lco_in_any_blocking():
     x = np.column_stack([acc, cmd])
     from telemetry_tools.lco_detector import LcoDetector
 
-    for per, rules in ((100, {}), (len(t), {}), (100, AMPLITUDE_RULES)):
+    for per, rules in ((100, {}), (len(t), {}), (100, AMPLITUDE_RULES),
+                       (len(t), AMPLITUDE_RULES)):
         det = LcoDetector(LcoConfig(**rules), acceleration_channels=("accel_g",))
         ev = []
         for k, i in enumerate(range(0, len(t), per)):
@@ -719,15 +720,14 @@ def test_an_lco_with_a_phase_locked_harmonic_is_declared_without_waiting_for_coh
 def test_two_modes_at_three_to_one_are_not_a_phase_locked_harmonic():
     """Random response of two 1.2 % modes at 6 and 18 Hz (exactly 3:1) for 600 s of patchy
     turbulence: the 18 Hz band now and then runs at three times the 6 Hz band's frequency,
-    but its phase wanders within a coherence time. No alarm; with the lock loosened (3 % in
-    frequency, no phase or level test) the same recording alarms."""
+    but its phase wanders within a coherence time. No alarm; with the phase and level tests
+    off (the 0.5 % frequency lock alone) the same recording alarms."""
     from testgen import Mode, RecordingSpec, generate
 
     rec = generate(RecordingSpec(seed=52, duration_s=600.0,
                                  modes=(Mode(6.0, 0.012, 0.25, 0.1), Mode(18.0, 0.012, 0.25, 0.1))))
     assert not _evidence_onsets(rec)
-    assert _evidence_onsets(rec, harmonic_lock_tolerance=0.03, harmonic_excess=1.0,
-                            harmonic_phase_r=0.0)
+    assert _evidence_onsets(rec, harmonic_excess=1.0, harmonic_phase_r=0.0)
 
 
 def test_random_response_rising_out_of_a_fade_is_not_a_divergent_oscillation():
@@ -770,7 +770,27 @@ def test_a_beat_of_two_modes_in_one_band_gives_the_default_coherence_time():
     a = 1 / 3
     beat = a * np.exp(-k / 12.7) + (1 - a) * np.exp(-k / 4.3 + 2j * np.pi * 0.15 * k)
     assert np.flatnonzero(np.abs(beat) < math.exp(-1))[0] < 4.3  # the first null: too short
-    assert coherence_cycles(0, *sums(beat), 10.0, -1.0, 0.0, 1e9) == -1.0
+    assert coherence_cycles(0, *sums(beat), 10.0, 16.0, 0.0, 1e9) == 16.0
+    # a beat that climbs back above 1/e keeps the longer reading (the revivals' decay)
+    slow = np.abs(np.cos(np.pi * k / 10)) * np.exp(-k / 200)
+    assert coherence_cycles(0, *sums(slow), 10.0, 16.0, 0.0, 1e9) == L
     from testgen import draw_spec, generate
 
     assert not _evidence_onsets(generate(draw_spec(1092, band_rms_g=None)))
+
+
+@pytest.mark.xfail(strict=True, reason="known miss of the evidence test (docs/detectors.md)")
+def test_known_miss_an_lco_beside_two_beating_modes():
+    """Tuning seed 505: a 1.7 g LCO at 14.6 Hz (6x the band rms) beside modes at 10.2 and
+    11.4 Hz. Its band's background level is a quarter of the LCO, too high for a line
+    standing alone; the two modes beat in it, so its coherence time is the default, and
+    the LCO (8.6 s, over random response) is not steady for 96 cycles. The amplitude rules
+    and the evidence test before the beat rule declared it (the latter on the beat's short
+    coherence reading, the error that gave seed 1092's false alarm). Strict: it fails
+    when the detector finds it, so that this note is then removed."""
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(505, lco=True, lco_ratio=6.0))
+    iv = rec.truth.lco_intervals[0]
+    on = [e for e in _evidence_onsets(rec) if iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]]
+    assert on
