@@ -204,11 +204,12 @@ def _background(t2, keep, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, delay):
 
 @njit(cache=True)
 def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
-                  lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
-                  lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
+                   lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
+                   lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
     """1 if an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
-    is a line standing alone, 0 if it is not, -1 if the other bands cannot say (fewer than
-    two usable, or none above the noise floor) or its own background is not ready (docs/detectors.md): its band above ``excess_min`` times its
+    is a line standing alone (docs/detectors.md), 0 if it is not, -1 if the other bands
+    cannot say (fewer than two usable, or none above the noise floor) or its own background
+    is not ready. A line standing alone: its band above ``excess_min`` times its
     own background level (the rms envelope of its random response) times the common rise
     of the channel's other bands, none of which has risen more than ``regime_max``.
 
@@ -282,23 +283,13 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
 
 
 @njit(cache=True)
-def _stands_alone(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
-                  lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
-                  lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
-    """Whether :func:`_alone_verdict` finds a line standing alone."""
-    return _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh,
-                          lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
-                          lp_ring, lp_skip, lp_head, lp_n, lp_delay, floor_ratio) == 1
-
-
-@njit(cache=True)
 def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
                  lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring, lp_skip,
                  lp_head, lp_n, lp_delay, floor_ratio):
     """Whether a divergent oscillation (wide track ``tr``, ``amp_g`` g at ``f`` after growing
     at every cycle) has grown out of the random response: in the bank band of its channel
     that passes ``f`` best, it stands ``excess_min`` times above that band's background level
-    relative to the common rise of the other bands (:func:`_stands_alone`), or, where the
+    relative to the common rise of the other bands (:func:`_alone_verdict`), or, where the
     other bands cannot say (sensor noise, the line's own leakage), ``excess_min`` x
     ``regime_max`` times above it. The envelope of a lightly damped mode's random response
     rises steadily out of each fade for a fraction of its coherence time, by 1.5 times or
@@ -790,11 +781,11 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                             # judged against
                             run_s = (ti - t_run0) / 1e9 + LINE_BUILD_UP_S
                             if excess_min > 0:
-                                line = _stands_alone(
+                                line = _alone_verdict(
                                     tr, f_run, a_now, run_s, col, band_idx, band_lo, band_hi,
                                     fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs,
                                     excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
-                                    lp_delay, floor_ratio)
+                                    lp_delay, floor_ratio) == 1
                             if not line:
                                 # the oscillation already declared on another track (another
                                 # channel, a neighbouring band): the evidence was the
