@@ -181,15 +181,23 @@ def split_by_test_point(truth) -> list[dict]:
 
 
 def lco_active(events, t_ns) -> bool:
-    """Whether the detector had an LCO in progress (declared, not ended) at ``t_ns``."""
-    open_ = {}
+    """Whether the detector had an LCO in progress (declared, not ended) at ``t_ns``.
+
+    An ``lco_end`` closes the open episode nearest to it in frequency among those whose
+    channels it names (its frequency is the last track's, which follows a drift): two LCOs
+    of one channel at different frequencies (a tunnel LCO that changes frequency at the
+    next airspeed) are two episodes, and the end of the first does not end the second."""
+    open_ = []  # (first channel, frequency) of the episodes in progress
     for e in sorted(events, key=lambda e: e.t_ns):
         if e.t_ns > t_ns:
             break
         if e.kind.value == "lco_onset":
-            open_[e.channels[0]] = True
+            open_.append((e.channels[0], e.value("frequency").value))
         elif e.kind.value == "lco_end":
-            open_.pop(e.channels[0], None)
+            f = e.value("frequency").value
+            near = [k for k, (ch, _) in enumerate(open_) if ch in e.channels]
+            if near:
+                open_.pop(min(near, key=lambda k: abs(open_[k][1] / f - 1)))
     return bool(open_)
 
 
