@@ -93,6 +93,7 @@ def new_state(n_tracks: int, n_sections: int, n_cycles: int, n_background: int,
         "acc_im": np.zeros(T),
         "acc_n": np.zeros(T, np.int64),
         "acc_seg": np.full(T, -1, np.int64),
+        "acc_syn": np.zeros(T, np.bool_),       # the segment holds predicted samples
         "rot_re": np.ones(T),                   # exp(-i 2 pi fc t) at the current sample
         "rot_im": np.zeros(T),
     }
@@ -549,13 +550,13 @@ def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_d
 
 
 @njit(cache=True)
-def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, exc, ring_ns,
+def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi, par, exc, ring_ns,
               zi, seg_sum, seg_n, bg_ring, bg_head, bg_cur, has_prev, prev_t, prev_y, prev_bg, has_up, last_up, peak, bg_at_up,
               cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_n, cyc_head,
               in_lco, lco_onset, lco_f, lco_amp, lco_bg, lco_peak, lco_growth, lco_quiet,
               in_bad, bad_t0, settle, restart, lco_gain,
               z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w, s_e, s_n, sh_p, sh_ok,
-              lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, acc_re, acc_im, acc_n, acc_seg,
+              lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, acc_re, acc_im, acc_n, acc_seg, acc_syn,
               rot_re, rot_im, div_track, own_coh, band_idx, settle_ns):
     """Records (int part: kind, track, t_ns, aux; float part: 6 values) of one block.
 
@@ -564,7 +565,10 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
     min_cycles, gap_bridge (ns), relaxed_cycles, rate_hz. ``zi0``: the filter state at rest
     for a unit input (``sosfilt_zi``); after a hole the filter starts from that state times
     the first good sample, so a 1 g offset does not ring through as a step. ``t_gap``: the
-    time the data stopped, before a gap of ``gap_ns``. The background is
+    time the data stopped, before a gap of ``gap_ns``. ``n_fill``: the block's first rows
+    are a prediction across a bridged hole (``_gap_fill``), not data: the filters run on
+    them (no restart, no settling), but no cycle, envelope or background sample is taken
+    from them, and the cycle around them is lost. The background is
     the rms of the quietest of the last segments (a minimum tracker: an oscillation that has
     been going on for a while does not raise its own bar). ONSET floats: frequency,
     amplitude, background, sigma_f, sigma_a, divergent (1: the envelope grows every cycle);
@@ -627,7 +631,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
             if nr + 4 > ri.shape[0]:
                 ri, rf = _grow(ri, rf, nr)
             cap = ri.shape[0]
-            if bad[i, j]:
+            fill = i < n_fill
+            if bad[i, j] and not fill:
                 # invalid samples: a hole, as above; longer than the bridge, it breaks the
                 # cycles (an LCO ends at its first sample)
                 if not in_bad[tr]:
@@ -641,7 +646,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                                 lco_f, lco_peak, restart, has_prev, has_up, cyc_n)
                 continue
             ti = t[i]
-            if in_bad[tr]:
+            if in_bad[tr] and not fill:
                 in_bad[tr] = False
                 if ti - bad_t0[tr] > bridge_ns and (in_lco[tr] or cyc_n[tr] > 0):
                     nr = _reset(ri, rf, nr, cap, tr, bad_t0[tr], INVALID, in_lco, lco_onset,
@@ -671,7 +676,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                 if sg != acc_seg[tr]:
                     if acc_n[tr] > 0 and sg == acc_seg[tr] + 1:
                         zr, zim = acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr]
-                        skip = in_lco[tr] or _excited(exc, ring_ns, ti, ti)
+                        skip = in_lco[tr] or acc_syn[tr] or _excited(exc, ring_ns, ti, ti)
                         _push_z(tr, zr, zim, z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w,
                                 s_e, s_n, lam, coh_delay, skip, in_lco[tr])
                         _push_level(tr, zr, zim, skip, sh_p, sh_ok, lp_ring, lp_skip, lp_head,
@@ -679,17 +684,24 @@ def lco_block(x, bad, t, gap_ns, t_gap, col, sos, zi0, band_lo, band_hi, par, ex
                     acc_re[tr] = acc_im[tr] = 0.0
                     acc_n[tr] = 0
                     acc_seg[tr] = sg
+                    acc_syn[tr] = False
                     cyc = fc * (ti / 1e9)
                     ph = 2.0 * math.pi * (cyc - math.floor(cyc))
                     rot_re[tr], rot_im[tr] = math.cos(ph), -math.sin(ph)
                 acc_re[tr] += y * rot_re[tr]
                 acc_im[tr] += y * rot_im[tr]
                 acc_n[tr] += 1
+                acc_syn[tr] = acc_syn[tr] or fill
                 # the next sample's rotator (exact again at each segment start)
                 c1, s1 = rot_c[tr], rot_s[tr]
                 rr = rot_re[tr] * c1 - rot_im[tr] * s1
                 rot_im[tr] = rot_re[tr] * s1 + rot_im[tr] * c1
                 rot_re[tr] = rr
+            if fill:
+                # a predicted sample: the filter carries on, nothing else is taken from it
+                has_prev[tr] = False
+                has_up[tr] = False
+                continue
             seg_sum[tr] += y * y
             seg_n[tr] += 1
             if seg_n[tr] == seg_len and in_lco[tr]:

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from ._gap_fill import predict
 from ._lco_kernels import END_OF_DATA, GAP, GROWTH, INVALID, ONSET, STATE_KEYS, STOPPED, \
     lco_block, new_state
 from .blocks import Block
@@ -165,6 +166,12 @@ class LcoConfig:
         active or this long after it.
     gap_bridge_s : float
         Longest hole (gap or masked samples) that keeps the run of cycles.
+    gap_fill_order, gap_fill_history_s : int, float
+        A gap between blocks of up to ``gap_bridge_s`` (a lost packet) is carried across
+        on a linear prediction of the missing samples (an AR model of this order fitted
+        to the last ``gap_fill_history_s`` of each channel), so that the band-pass filters
+        need not restart and settle; nothing but the filters' state is taken from the
+        prediction. 0: restart after every hole (as for masked samples).
     end_cycles, end_fraction : int, float
         An LCO ends after this many cycles below this fraction of its amplitude (or off
         its frequency).
@@ -191,6 +198,8 @@ class LcoConfig:
     excitation_channel: str | None = None
     excitation_ringdown_s: float = 3.0
     gap_bridge_s: float = 0.25
+    gap_fill_order: int = 64
+    gap_fill_history_s: float = 2.0
     end_cycles: int = 4
     end_fraction: float = 0.5
     growth_factor: float = 1.5
@@ -239,6 +248,9 @@ class LcoConfig:
             (self.excitation_ringdown_s >= 0,
              f"excitation_ringdown_s={self.excitation_ringdown_s} must be >= 0 s"),
             (self.gap_bridge_s >= 0, f"gap_bridge_s={self.gap_bridge_s} must be >= 0 s"),
+            (self.gap_fill_order >= 0, f"gap_fill_order={self.gap_fill_order} must be >= 0"),
+            (self.gap_fill_history_s > 0,
+             f"gap_fill_history_s={self.gap_fill_history_s} must be > 0 s"),
             (self.end_cycles >= 1, f"end_cycles={self.end_cycles} must be >= 1"),
             (0 < self.end_fraction < 1, f"end_fraction={self.end_fraction} must be in (0, 1)"),
             (self.growth_factor > 1, f"growth_factor={self.growth_factor} must be > 1"),
@@ -393,6 +405,21 @@ class _GroupTracks:
                                    for s, lo in zip(sos, self.band_lo)], dtype=np.int64)
         self.rate_hz = rate_hz
         self.active: dict[int, LcoState] = {}
+        # the last samples of the tracked channels (all valid), for a gap's prediction
+        self.history_rows = int(round(config.gap_fill_history_s * rate_hz))
+        self.used = np.unique(self.col)
+        self.history = np.empty((0, len(self.used)))
+
+
+def _keep_history(history: np.ndarray, x: np.ndarray, bad: np.ndarray, rows: int) -> np.ndarray:
+    """The last ``rows`` samples of the stream (a prediction included), emptied at an
+    invalid sample: a hole's prediction is fitted to clean, contiguous data only."""
+    k = np.flatnonzero(bad.any(axis=1))
+    if len(k):
+        return np.array(x[k[-1] + 1:][-rows:])
+    if len(x) >= rows:
+        return np.array(x[-rows:])
+    return np.concatenate([history, x])[-rows:]
 
 
 _END_WHY = {STOPPED: "oscillation stopped", GAP: "data gap", INVALID: "invalid samples",
@@ -434,6 +461,13 @@ class LcoDetector:
         self._excitation = ExcitationLog()
         self._episodes: dict[tuple, _Episode] = {}  # (group key, track) -> its episode
         self._last_t: dict[tuple, int] = {}
+        self._filled = [0, 0]  # holes carried on a prediction, and their samples
+
+    @property
+    def filled_gaps(self) -> tuple[int, int]:
+        """(holes, samples): gaps between blocks carried across on a prediction (no
+        received sample is replaced; these samples were never received)."""
+        return self._filled[0], self._filled[1]
 
     @property
     def active(self) -> list[LcoState]:
@@ -464,9 +498,18 @@ class LcoDetector:
         self._expected[block.group] = block.end_ns
         x = np.ascontiguousarray(block.data, dtype=float)
         bad = ~np.isfinite(x) if mask is None else (mask | ~np.isfinite(x))
+        n_fill = 0
+        if 0 < gap_ns <= c.gap_bridge_s * 1e9 and c.gap_fill_order > 0:
+            x, bad, t, n_fill = self._fill(g, x, bad, t, gap_ns, t_gap, block.rate_hz)
+            if n_fill:
+                gap_ns = 0
+        if gap_ns > 0:
+            g.history = g.history[:0]  # the data is not contiguous across the hole
+        if c.gap_fill_order > 0:
+            g.history = _keep_history(g.history, x[:, g.used], bad[:, g.used], g.history_rows)
         exc = np.array(self._excitation.intervals, dtype=np.int64).reshape(-1, 2)
         st = g.state
-        ri, rf = lco_block(x, bad, t, gap_ns, t_gap, g.col, g.sos, g.zi0, g.band_lo,
+        ri, rf = lco_block(x, bad, t, gap_ns, t_gap, n_fill, g.col, g.sos, g.zi0, g.band_lo,
                            g.band_hi, g.par, exc, int(c.excitation_ringdown_s * 1e9),
                            *(st[k] for k in STATE_KEYS), g.div_track, g.own_coh, g.band_idx,
                            g.settle_ns)
@@ -479,6 +522,29 @@ class LcoDetector:
                               for k in sorted(range(len(ri)), key=lambda k: (when[k], k)))
                   if e is not None]
         return events + self.context.ready_events()
+
+    def _fill(self, g: _GroupTracks, x, bad, t, gap_ns: int, t_gap: int, rate_hz: float):
+        """The block with a prediction of the hole before it prepended (rows, mask, times
+        and their number), or unchanged with 0 when the history cannot carry it (less
+        than a quarter of ``gap_fill_history_s`` of valid, contiguous samples, or a
+        prediction that runs away)."""
+        n = int(round(gap_ns * rate_hz / 1e9))
+        h = g.history
+        # a quarter of the history will do (after another hole or an invalid sample)
+        if n <= 0 or len(h) < max(4 * self.config.gap_fill_order, g.history_rows // 4):
+            return x, bad, t, 0
+        pred = predict(h, n, self.config.gap_fill_order)
+        span = np.ptp(h, axis=0)
+        if pred is None or not np.all(np.abs(pred - h.mean(axis=0)) <= 2.0 * span + 1e-12):
+            return x, bad, t, 0
+        self._filled[0] += 1
+        self._filled[1] += n
+        t_fill = t_gap + np.round(np.arange(n) * (1e9 / rate_hz)).astype(np.int64)
+        rows = np.zeros((n, x.shape[1]))  # the kernel reads the tracked channels only
+        rows[:, g.used] = pred
+        return (np.ascontiguousarray(np.vstack([rows, x])),
+                np.vstack([np.zeros((n, x.shape[1]), bool), bad]),
+                np.concatenate([t_fill, t]), n)
 
     def _episode_for(self, state: LcoState) -> _Episode | None:
         """The oscillation in progress at this frequency (within 5 %), if any."""

@@ -1,0 +1,67 @@
+"""Linear prediction across a short hole in a channel (private).
+
+A band-pass that restarts from rest after a lost telemetry packet must settle before its
+cycles can be used again: 1.5 s in a third-octave band at 5 Hz, longer than the packet
+by thirty times, and an LCO's run of steady cycles is then cut into pieces too short to
+judge. The LCO detector instead carries its filters across a short hole on a prediction
+of the missing samples, and uses no cycle, envelope or background sample taken from it.
+An oscillation (a sum of lines) is predicted well for a fraction of a second; random
+response is predicted for about its coherence time and then decays to the mean, which is
+what the filters would have coasted on anyway.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = []
+
+
+def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
+    """Forward-backward least-squares (modified covariance) AR coefficients of one channel.
+
+    ``history`` is the channel's last samples (mean removed inside). Returns ``a`` with
+    ``x[n] ~ a @ x[n-1::-1][:order]``, its roots reflected inside the unit circle so that a
+    prediction never grows; None when the history is too short or constant."""
+    h = np.asarray(history, dtype=float)
+    h = h - h.mean()
+    n = len(h)
+    if order < 1 or n < 4 * order or not np.any(h):
+        return None
+    # rows [x[k+p-1], ..., x[k]] predict x[k+p] (forward) and, reversed, x[k-1] (backward)
+    win = np.lib.stride_tricks.sliding_window_view(h, order + 1)
+    fwd, bwd = win[:, :-1][:, ::-1], win[:, 1:]
+    A = np.vstack([fwd, bwd])
+    y = np.concatenate([win[:, -1], win[:, 0]])
+    a, *_ = np.linalg.lstsq(A, y, rcond=None)
+    roots = np.roots(np.concatenate([[1.0], -a]))
+    big = np.abs(roots) >= 1.0
+    if np.any(big):
+        # a root on or outside the unit circle would make the prediction grow: reflect it
+        # (same frequency, decaying) and shrink what lands on the circle
+        roots[big] = 0.999 / np.conj(roots[big])
+        a = -np.real(np.poly(roots))[1:]
+    return a
+
+
+def predict(history: np.ndarray, n: int, order: int = 32) -> np.ndarray | None:
+    """The next ``n`` samples of each column of ``history`` (samples x channels) by linear
+    prediction, or None when a column cannot be modelled (too short, non-finite)."""
+    hist = np.asarray(history, dtype=float)
+    if hist.ndim != 2 or n <= 0 or not np.all(np.isfinite(hist)):
+        return None
+    out = np.empty((n, hist.shape[1]))
+    for j in range(hist.shape[1]):
+        col = hist[:, j]
+        mu = float(col.mean())
+        a = ar_coefficients(col, order)
+        if a is None:
+            if np.ptp(col) == 0:
+                out[:, j] = mu  # a constant channel stays constant
+                continue
+            return None
+        buf = np.concatenate([col[-order:] - mu, np.zeros(n)])
+        for k in range(n):
+            buf[order + k] = a @ buf[order + k - 1::-1][:order]
+        out[:, j] = buf[order:] + mu
+    return out
