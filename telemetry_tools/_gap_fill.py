@@ -18,7 +18,10 @@ __all__ = []
 
 
 def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
-    """Forward-backward least-squares (modified covariance) AR coefficients of one channel.
+    """Forward-backward linear-prediction coefficients of one channel, by the principal
+    components of the data matrix (Tufts & Kumaresan 1982: the singular values above
+    three times their median are the lines; the rest, the noise, would scatter the model's
+    poles, most of all at low frequency where they crowd towards z = 1).
 
     ``history`` is the channel's last samples (mean removed inside). Returns ``a`` with
     ``x[n] ~ a @ x[n-1::-1][:order]``, its roots reflected inside the unit circle so that a
@@ -33,7 +36,11 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
     fwd, bwd = win[:, :-1][:, ::-1], win[:, 1:]
     A = np.vstack([fwd, bwd])
     y = np.concatenate([win[:, -1], win[:, 0]])
-    a, *_ = np.linalg.lstsq(A, y, rcond=None)
+    U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    if sv[0] <= 0:
+        return None
+    r = max(2, int(np.sum(sv > 3.0 * np.median(sv))))
+    a = Vt[:r].T @ ((U[:, :r].T @ y) / sv[:r])
     roots = np.roots(np.concatenate([[1.0], -a]))
     big = np.abs(roots) >= 1.0
     if np.any(big):

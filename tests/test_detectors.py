@@ -794,3 +794,37 @@ def test_known_miss_an_lco_beside_two_beating_modes():
     iv = rec.truth.lco_intervals[0]
     on = [e for e in _evidence_onsets(rec) if iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]]
     assert on
+
+
+def test_lost_packets_are_carried_across_on_a_prediction_not_a_filter_restart():
+    """A 5 Hz LCO with a 3rd harmonic of 40 % in calm air (the phase-locked harmonic case at
+    a lower frequency, where a third-octave band settles for 1.5 s after a restart) loses a
+    50 ms packet every 0.7 s from its start. Carried across on a prediction, the filters keep
+    their cycles: declared within 1.5 s of the undamaged recording's declaration, and the
+    detector counts the holes it filled. Restarting the filters after each hole
+    (``gap_fill_order = 0``, the behaviour before) cut the run of steady cycles into pieces
+    shorter than the harmonic test's, and the LCO waited for the coherence time."""
+    from testgen import LcoInsert, Mode, RecordingSpec, generate
+
+    li = LcoInsert(8.0, 30.0, 5.0, 0.3, rise_s=0.3, jitter=0.003, harmonic3=0.4)
+    rec = generate(RecordingSpec(seed=43, duration_s=36.0, modes=(Mode(16.0, 0.03, 0.005, 0.002),),
+                                 lcos=(li,)))
+    fast = max(b.rate_hz for b in rec.blocks)
+    whole_blocks = rechunk(rec.blocks, 50)  # 50 ms packets at 1 kHz
+    lost = [b for b in whole_blocks if b.rate_hz == fast and 8.0e9 <= b.t0_ns <= 20e9
+            and round(b.t0_ns / 50e6) % 14 == 0]
+    assert 15 <= len(lost) <= 20 and all(b.end_ns - b.t0_ns == 50_000_000 for b in lost)
+    blocks = [b for b in whole_blocks if all(b is not x for x in lost)]
+
+    def declared(blocks, **extra):
+        p = Pipeline(rec.registry, PipelineConfig(lco=LcoConfig(**extra)))
+        on = [e for e in p.run(blocks) if e.kind.value == "lco_onset"]
+        return p, (_declared_after_80_percent(rec, on, 5.0) if on else math.inf)
+
+    _, whole = declared(whole_blocks)
+    p, carried = declared(blocks)
+    _, restarted = declared(blocks, gap_fill_order=0)
+    assert whole <= 3.0, whole
+    assert carried <= whole + 1.5, (whole, carried)
+    assert p.lco.filled_gaps == (len(lost), 50 * len(lost))
+    assert restarted > carried + 4.0, (carried, restarted)
