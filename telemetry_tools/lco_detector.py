@@ -29,9 +29,12 @@ frequency (within 5 %) form one *episode*; its first declaration raises the ``lc
 (the alarm does not wait for the other channels), later channels join it silently, and the
 episode's one ``lco_end`` comes when its last channel ends, naming every channel in it,
 the largest first. A hole in the data (a gap between blocks, or masked samples) of up to
-``gap_bridge_s`` keeps the run of cycles (the filter restarts from rest at the first good
-sample, and the cycles of its settling, until its slowest pole has decayed to 1 %, are not
-used): a lost telemetry packet does not end an LCO or delay its declaration. Amplitudes are in g at the
+``gap_bridge_s`` keeps the run of cycles: a lost telemetry packet does not end an LCO or
+delay its declaration. Across a gap between blocks the filters are carried on a linear
+prediction of the missing samples (``gap_fill_order``; only the cycle around the hole is
+lost); where that cannot be had, and at masked samples, the filter restarts from rest at
+the first good sample, and the cycles of its settling, until its slowest pole has decayed
+to 1 %, are not used. Amplitudes are in g at the
 LCO frequency (divided by the band-pass gain there). Saturated samples are used (the
 pipeline passes only NaN, spikes and stuck samples as holes): a clipped oscillation still
 crosses zero, and its amplitude is then a lower bound. Longer
