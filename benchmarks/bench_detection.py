@@ -183,21 +183,21 @@ def split_by_test_point(truth) -> list[dict]:
 def lco_active(events, t_ns) -> bool:
     """Whether the detector had an LCO in progress (declared, not ended) at ``t_ns``.
 
-    An ``lco_end`` closes the open episode nearest to it in frequency among those whose
-    channels it names (its frequency is the last track's, which follows a drift): two LCOs
-    of one channel at different frequencies (a tunnel LCO that changes frequency at the
-    next airspeed) are two episodes, and the end of the first does not end the second."""
-    open_ = []  # (first channel, frequency) of the episodes in progress
+    An ``lco_end`` closes the open episode whose onset it names (its time less its
+    duration is the onset's time); two LCOs of one channel at different frequencies (a
+    tunnel LCO that changes frequency at the next airspeed) are two episodes, and the end
+    of the first does not end the second."""
+    open_ = []  # onset times of the episodes in progress
     for e in sorted(events, key=lambda e: e.t_ns):
         if e.t_ns > t_ns:
             break
         if e.kind.value == "lco_onset":
-            open_.append((e.channels[0], e.value("frequency").value))
-        elif e.kind.value == "lco_end":
-            f = e.value("frequency").value
-            near = [k for k, (ch, _) in enumerate(open_) if ch in e.channels]
-            if near:
-                open_.pop(min(near, key=lambda k: abs(open_[k][1] / f - 1)))
+            open_.append(e.t_ns)
+        elif e.kind.value == "lco_end" and open_:
+            t_on = e.t_ns - e.value("duration").value * 1e9
+            k = min(range(len(open_)), key=lambda k: abs(open_[k] - t_on))
+            if abs(open_[k] - t_on) < 1e6:  # 1 ms: the duration is rounded to ns in s
+                open_.pop(k)
     return bool(open_)
 
 

@@ -24,8 +24,10 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
     poles, most of all at low frequency where they crowd towards z = 1).
 
     ``history`` is the channel's last samples (mean removed inside). Returns ``a`` with
-    ``x[n] ~ a @ x[n-1::-1][:order]``, its roots reflected inside the unit circle so that a
-    prediction never grows; None when the history is too short or constant."""
+    ``x[n] ~ a @ x[n-1::-1][:order]``, no root outside the unit circle (an undamped line's
+    put back on it, others reflected, or all pulled in radially when round-off defeats
+    that) so that a prediction never grows; None when the history is too short or constant, or the
+    roots cannot be brought inside."""
     h = np.asarray(history, dtype=float)
     h = h - h.mean()
     n = len(h)
@@ -39,15 +41,30 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
     U, sv, Vt = np.linalg.svd(A, full_matrices=False)
     if sv[0] <= 0:
         return None
-    r = max(2, int(np.sum(sv > 3.0 * np.median(sv))))
+    # round-off is not a component: on a clean signal the noise's singular values are
+    # ~1e-13 and their median would let several of them through
+    r = max(2, int(np.sum(sv > max(3.0 * np.median(sv), 1e-10 * sv[0]))))
     a = Vt[:r].T @ ((U[:, :r].T @ y) / sv[:r])
     roots = np.roots(np.concatenate([[1.0], -a]))
-    big = np.abs(roots) >= 1.0
+    big = np.abs(roots) > 1.0
     if np.any(big):
-        # a root on or outside the unit circle would make the prediction grow: reflect it
-        # (same frequency, decaying) and shrink what lands on the circle
-        roots[big] = 0.999 / np.conj(roots[big])
-        a = -np.real(np.poly(roots))[1:]
+        # a root outside the unit circle would make the prediction grow. An undamped line
+        # (an LCO) lies on the circle, and round-off puts it just outside: put it back on
+        # (it keeps its amplitude); one farther out is reflected (same frequency, decaying).
+        # One root at a time, by deflation (divide out z - r, multiply in z - r'): the
+        # others stay where they were, as a rebuild from all 64 roots would not.
+        c = np.concatenate([[1.0], -a]).astype(complex)
+        for r in roots[big]:
+            new = r / abs(r) if abs(r) <= 1.001 else 1.0 / np.conj(r)
+            c = np.polymul(np.polydiv(c, np.array([1.0, -r]))[0], np.array([1.0, -new]))
+        a = -np.real(c[1:])
+        # if round-off still leaves a root outside, pull them all in radially (a_k c^k
+        # has roots c r), and give up if even that fails
+        R = float(np.max(np.abs(np.roots(np.concatenate([[1.0], -a])))))
+        if R > 1.0 + 1e-9:
+            a = a * (1.0 / R) ** np.arange(1, order + 1)
+            if np.max(np.abs(np.roots(np.concatenate([[1.0], -a])))) > 1.0 + 1e-9:
+                return None
     return a
 
 

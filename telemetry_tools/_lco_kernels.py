@@ -674,9 +674,12 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                 fc = fcs[tr]
                 sg = np.int64(math.floor(fc * (ti / 1e9)))
                 if sg != acc_seg[tr]:
-                    if acc_n[tr] > 0 and sg == acc_seg[tr] + 1:
+                    # a segment holding predicted samples is not pushed at all (its z
+                    # would be a coherent partner of later lags, and the band's power now):
+                    # as at a gap, the ring goes on with the next segment
+                    if acc_n[tr] > 0 and sg == acc_seg[tr] + 1 and not acc_syn[tr]:
                         zr, zim = acc_re[tr] / acc_n[tr], acc_im[tr] / acc_n[tr]
-                        skip = in_lco[tr] or acc_syn[tr] or _excited(exc, ring_ns, ti, ti)
+                        skip = in_lco[tr] or _excited(exc, ring_ns, ti, ti)
                         _push_z(tr, zr, zim, z_re, z_im, z_head, z_skip, z_n, s_re, s_im, s_w,
                                 s_e, s_n, lam, coh_delay, skip, in_lco[tr])
                         _push_level(tr, zr, zim, skip, sh_p, sh_ok, lp_ring, lp_skip, lp_head,

@@ -174,7 +174,9 @@ class LcoConfig:
         on a linear prediction of the missing samples (an AR model of this order fitted
         to the last ``gap_fill_history_s`` of each channel), so that the band-pass filters
         need not restart and settle; nothing but the filters' state is taken from the
-        prediction. 0: restart after every hole (as for masked samples).
+        prediction. The history must hold at least 4 x the order of samples (and a
+        quarter of ``gap_fill_history_s``): at the defaults no gap is filled below 128 Hz.
+        0: restart after every hole (as for masked samples).
     end_cycles, end_fraction : int, float
         An LCO ends after this many cycles below this fraction of its amplitude (or off
         its frequency).
@@ -415,8 +417,9 @@ class _GroupTracks:
 
 
 def _keep_history(history: np.ndarray, x: np.ndarray, bad: np.ndarray, rows: int) -> np.ndarray:
-    """The last ``rows`` samples of the stream (a prediction included), emptied at an
-    invalid sample: a hole's prediction is fitted to clean, contiguous data only."""
+    """The last ``rows`` samples of the stream, emptied at an invalid sample: a hole's
+    prediction is fitted to valid, contiguous samples (an earlier hole's prediction among
+    them: the best continuation there is)."""
     k = np.flatnonzero(bad.any(axis=1))
     if len(k):
         return np.array(x[k[-1] + 1:][-rows:])

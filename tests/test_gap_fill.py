@@ -33,17 +33,30 @@ def _predicted_within(f_hz, rng, rms):
     assert np.sqrt(np.mean(err ** 2)) < rms, (f_hz, np.sqrt(np.mean(err ** 2)))
 
 
-def test_the_prediction_never_grows():
-    """A growing oscillation's model has roots outside the unit circle; they are reflected,
-    so that a prediction over a long hole decays instead of growing on."""
+@pytest.mark.parametrize("order", [16, 64])
+def test_the_prediction_never_grows(order):
+    """A growing oscillation's model has roots outside the unit circle; they are brought
+    inside, so that a prediction over a long hole decays instead of growing on (at order
+    64 a reflection alone came back out of the polynomial at 1.045: 3e39 after 2 s)."""
     fs = 1000.0
     t = np.arange(2000) / fs
     x = np.exp(1.5 * t) * np.sin(2 * np.pi * 7 * t)
-    a = ar_coefficients(x, 16)
-    assert np.all(np.abs(np.roots(np.r_[1.0, -a])) < 1.0)
-    pred = predict(x[:, None], 2000, order=16)
+    a = ar_coefficients(x, order)
+    assert a is None or np.all(np.abs(np.roots(np.r_[1.0, -a])) <= 1.0 + 1e-9)
+    pred = predict(x[:, None], 2000, order=order)
+    if a is None:
+        assert pred is None
+        return
     assert np.all(np.isfinite(pred)) and np.max(np.abs(pred)) <= 2 * np.max(np.abs(x))
     assert np.max(np.abs(pred[-500:])) < 0.5 * np.max(np.abs(pred[:500]))
+
+
+def test_a_clean_line_is_predicted_exactly():
+    """No noise: round-off is not taken for components (it was: rank 4 and 0.067 rms)."""
+    t = np.arange(2050) / 1000.0
+    x = 1.0 + np.sin(2 * np.pi * 7.3 * t)
+    pred = predict(x[:2000, None], 50, order=64)[:, 0]
+    assert np.max(np.abs(pred - x[2000:])) < 1e-6
 
 
 def test_constant_short_and_invalid_histories():
