@@ -13,6 +13,7 @@ what the filters would have coasted on anyway.
 from __future__ import annotations
 
 import numpy as np
+from scipy import signal
 
 __all__ = []
 
@@ -26,8 +27,8 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
     ``history`` is the channel's last samples (mean removed inside). Returns ``a`` with
     ``x[n] ~ a @ x[n-1::-1][:order]``, no root outside the unit circle (an undamped line's
     put back on it, others reflected, or all pulled in radially when round-off defeats
-    that) so that a prediction never grows; None when the history is too short or constant, or the
-    roots cannot be brought inside."""
+    that) so that a prediction never grows; None when the history is too short or
+    constant, or the roots cannot be brought inside."""
     h = np.asarray(history, dtype=float)
     h = h - h.mean()
     n = len(h)
@@ -68,9 +69,11 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
     return a
 
 
-def predict(history: np.ndarray, n: int, order: int = 32) -> np.ndarray | None:
+def predict(history: np.ndarray, n: int, order: int) -> np.ndarray | None:
     """The next ``n`` samples of each column of ``history`` (samples x channels) by linear
-    prediction, or None when a column cannot be modelled (too short, non-finite)."""
+    prediction of ``order``, or None when a column cannot be modelled (too short,
+    non-finite). The model runs free from the last ``order`` samples (``lfilter`` of zeros
+    from the initial state those give)."""
     hist = np.asarray(history, dtype=float)
     if hist.ndim != 2 or n <= 0 or not np.all(np.isfinite(hist)):
         return None
@@ -84,8 +87,7 @@ def predict(history: np.ndarray, n: int, order: int = 32) -> np.ndarray | None:
                 out[:, j] = mu  # a constant channel stays constant
                 continue
             return None
-        buf = np.concatenate([col[-order:] - mu, np.zeros(n)])
-        for k in range(n):
-            buf[order + k] = a @ buf[order + k - 1::-1][:order]
-        out[:, j] = buf[order:] + mu
+        den = np.concatenate([[1.0], -a])
+        zi = signal.lfiltic([1.0], den, (col[-order:] - mu)[::-1])
+        out[:, j] = signal.lfilter([1.0], den, np.zeros(n), zi=zi)[0] + mu
     return out
