@@ -144,19 +144,52 @@ def _whittle_nll(p, fk, Sk, response):
     return float(np.sum(np.log(E) + Sk / E))
 
 
-def _whittle_grad(p, fk, response, n_par):
-    """Mean and its derivatives with respect to the first ``n_par`` parameters."""
+def _whittle_grad(p, fk, response, free):
+    """Mean and its derivatives with respect to the parameters ``free`` (indices into p)."""
     E = _whittle_mean(p, fk, response)
-    G = np.empty((n_par, len(fk)))
+    G = np.empty((5, len(fk)))
     G[3] = math.exp(p[3])
     G[2] = E - G[3]
     for i, h in ((0, 1e-6 * p[0]), (1, 1e-6 * max(p[1], 1e-3))):
         d = np.zeros(len(p))
         d[i] = h
         G[i] = (_whittle_mean(p + d, fk, response) - _whittle_mean(p - d, fk, response)) / (2 * h)
-    if n_par > 4:
-        G[4] = G[2] * np.log(fk / p[0])
-    return E, G
+    G[4] = G[2] * np.log(fk / p[0])
+    return E, G[free]
+
+
+def _score(p, free, fk, Sk, response, floor):
+    """Fisher scoring of the Whittle likelihood over the parameters ``free``, from ``p``;
+    the noise floor (p[3]) is held at or above ``floor``. Returns (p, nll)."""
+    nll = _whittle_nll(p, fk, Sk, response)
+    lim_all = np.array([0.5 * p[1] * p[0], 0.5 * p[1], 2.0, 2.0, 1.0])
+    for _it in range(60):
+        E, G = _whittle_grad(p, fk, response, free)
+        W = G / E
+        info = W @ W.T
+        grad = W @ (Sk / E - 1.0)  # d log-likelihood / d p
+        step = np.linalg.lstsq(info, grad, rcond=1e-12)[0]
+        # trust region: a fraction of the half-power width, a factor e^2 in the levels
+        lim_all[:2] = 0.5 * p[1] * p[0], 0.5 * p[1]
+        lim = lim_all[free]
+        step *= min(1.0, float(np.min(lim / np.maximum(np.abs(step), 1e-300))))
+        lam = 1.0
+        while lam > 1e-4:
+            trial = p.copy()
+            trial[free] += lam * step
+            # a noise floor far below the data carries no information: hold it there
+            trial[3] = max(trial[3], floor)
+            val = _whittle_nll(trial, fk, Sk, response)
+            if val <= nll:
+                break
+            lam *= 0.5
+        else:
+            break
+        converged = nll - val < 1e-9 * max(abs(nll), 1.0)
+        p, nll = trial, val
+        if converged:
+            break
+    return p, nll
 
 
 def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
@@ -170,7 +203,9 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     with ``coloured``, ``S (f/f0)^gamma D + Se``: forcing whose PSD slopes across the band,
     as gust forcing does);
     the likelihood is maximised by Fisher scoring, whose information matrix also gives the
-    standard deviations.
+    standard deviations. Those are widened by the fit with no floor, as far as the data
+    support it as well (Akaike weights): in a narrow band floor and skirt trade off, and
+    the information of one model does not show it.
 
     Parameters
     ----------
@@ -205,7 +240,7 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     S = (np.abs(F) ** 2) / (n * fs)
     f = np.fft.rfftfreq(n, 1 / fs)
     p = np.array([float(f_guess), float(np.clip(z_guess, 0.002, 0.2)), 0.0, 0.0, 0.0])
-    n_par = 5 if coloured else 4
+    free = [0, 1, 2, 3] + [4] * coloured
     for _ in range(2):  # the band follows the estimate once
         lo, hi = p[0] * (1 - kappa * p[1]), p[0] * (1 + kappa * p[1])
         if band_hz is not None:
@@ -219,41 +254,40 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
         p[3] = math.log(max(float(np.quantile(Sk, 0.1)), 1e-300))
         p[2] = math.log(max(float(np.max(Sk) - np.exp(p[3])) / float(np.max(shape)), 1e-300))
         floor = math.log(max(float(np.median(Sk)), 1e-300)) - 20.0
-        nll = _whittle_nll(p, fk, Sk, response)
-        for _it in range(60):
-            E, G = _whittle_grad(p, fk, response, n_par)
-            W = G / E
-            info = W @ W.T
-            grad = W @ (Sk / E - 1.0)  # d log-likelihood / d p
-            step = np.linalg.lstsq(info, grad, rcond=1e-12)[0]
-            # trust region: a fraction of the half-power width, a factor e^2 in the levels
-            lim = np.array([0.5 * p[1] * p[0], 0.5 * p[1], 2.0, 2.0, 1.0])[:n_par]
-            step *= min(1.0, float(np.min(lim / np.maximum(np.abs(step), 1e-300))))
-            lam = 1.0
-            while lam > 1e-4:
-                trial = p.copy()
-                trial[:n_par] += lam * step
-                # a noise floor far below the data carries no information: hold it there
-                trial[3] = max(trial[3], floor)
-                val = _whittle_nll(trial, fk, Sk, response)
-                if val <= nll:
-                    break
-                lam *= 0.5
-            else:
-                break
-            converged = nll - val < 1e-9 * max(abs(nll), 1.0)
-            p, nll = trial, val
-            if converged:
-                break
+        p, nll = _score(p, free, fk, Sk, response, floor)
         if not (np.isfinite(nll) and fk[0] <= p[0] <= fk[-1]):
             return None
-    E, G = _whittle_grad(p, fk, response, n_par)
-    W = G / E
-    cov = np.linalg.pinv(W @ W.T, rcond=1e-12) * _dispersion(Sk / E - 1.0)
+    # The noise floor sits on a boundary (it cannot be negative) and, in a band only a few
+    # half-power widths wide, cannot be told from the mode's skirts: where the data hold no
+    # floor its estimate piles up against zero, takes some of the skirt, and the damping
+    # comes out low (8 % at zeta = 4.6 % in +-15 % of f, whatever the record length); with
+    # the floor held at zero the damping comes out high wherever there is one. The
+    # estimate stays the floor-free fit's (low, the safe side for flutter), but its
+    # standard deviation is the unconditional one of Buckland, Burnham & Augustin (1997)
+    # over both models, with Akaike weights (quasi-likelihood: scaled by the residuals'
+    # dispersion): a fit without the floor that the data support as well widens it by
+    # the distance between the two.
+    E, _ = _whittle_grad(p, fk, response, free)
+    phi = _dispersion(Sk / E - 1.0)  # of the larger model: the quasi-likelihood scale
+    free0 = [i for i in free if i != 3]
+    q = p.copy()
+    q[3] = floor
+    q, nll_q = _score(q, free0, fk, Sk, response, floor)
+    fits = [(p, free, nll)]
+    if np.isfinite(nll_q) and fk[0] <= q[0] <= fk[-1]:
+        fits.append((q, free0, nll_q))
+    qaic = np.array([2.0 * v / phi + 2.0 * len(fr) for _, fr, v in fits])
+    w = np.exp(-0.5 * (qaic - qaic.min()))
+    w /= w.sum()
+    sd = np.zeros(2)
+    for wi, (pi, fr, _) in zip(w, fits):
+        E, G = _whittle_grad(pi, fk, response, fr)
+        W = G / E
+        cov = np.linalg.pinv(W @ W.T, rcond=1e-12) * phi
+        sd += wi * np.sqrt(np.maximum(np.diag(cov)[:2], 0.0) + (pi[:2] - p[:2]) ** 2)
     sf_au, sz_au = au_uncertainty(p[0], p[1], T)
     return AmbientFit(float(p[0]), float(p[1]), float(math.exp(p[2])), float(math.exp(p[3])),
-                      float(math.sqrt(max(cov[0, 0], 0))), float(math.sqrt(max(cov[1, 1], 0))),
-                      sf_au, sz_au, T, (float(fk[0]), float(fk[-1])))
+                      float(sd[0]), float(sd[1]), sf_au, sz_au, T, (float(fk[0]), float(fk[-1])))
 
 
 def _dispersion(r: np.ndarray, max_lag: int = 5) -> float:
