@@ -433,7 +433,7 @@ def print_independent_modal(args) -> None:
     r = independent_modal(hours, args.ind_seed_base)
     tuned = args.ind_seed_base < 100_000
     print(f"6. Modal on the independent family (seeds from {args.ind_seed_base}; "
-          f"{'among the seeds 0-29 the damping alarms were tuned on' if tuned else 'held out: the damping alarms were tuned on seeds 0-29'}): "
+          f"{'among the tuning seeds (0-399: the damping sigma and alarms were tuned there)' if tuned else 'held out: the damping sigma and alarms were tuned on seeds 0-399'}): "
           f"{r['recordings']} recordings, {r['hours']:.2f} h: {len(r['alarms'])} damping alarms "
           f"(target 0); ambient damping within 2 sigma of the truth in "
           f"{r['within']}/{r['total']} = {r['within'] / max(r['total'], 1):.1%} (target >= 90 %); "
@@ -539,6 +539,8 @@ def main(argv=None) -> None:
                     help="LCO detector: cycles of the relaxed frequency test (trade-off study)")
     ap.add_argument("--no-modal", action="store_true", help="skip parts 3 and 6 (modal)")
     ap.add_argument("--only-free", action="store_true", help="part 1 only")
+    ap.add_argument("--only-modal", action="store_true",
+                    help="part 6 only (modal on the independent family)")
     ap.add_argument("--seed-base", type=int, default=1000,
                     help="first seed of the LCO-free flights (another value: a fresh set)")
     ap.add_argument("--family", choices=("simulator", "independent", "both"), default="both",
@@ -559,6 +561,10 @@ def main(argv=None) -> None:
                     **(dict(bank_per_octave=0, coherence_times=0.0) if args.amplitude_rules
                        else {}))
     t_all = time.perf_counter()
+    if args.only_modal:
+        print_independent_modal(args)
+        print(f"total {time.perf_counter() - t_all:.0f} s")
+        return
     if args.family in ("independent", "both"):
         if args.crossings:
             print_crossings(args)
