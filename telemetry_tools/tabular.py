@@ -391,8 +391,12 @@ def column_names(path: Path, columns: Sequence[str] | None = None) -> list[str]:
     return _header_fields(lines[0])[0] if lines else []
 
 
+#: A time column's name ends in its unit (``t_ns``, ``Time_S``): exports capitalise freely.
+_TIME_SUFFIX = re.compile(r"(?:^|_)(ns|us|ms|s)$", re.IGNORECASE)
+
+
 def _is_time_name(name: str) -> bool:
-    return bool(re.search(r"(?:^|_)(ns|us|ms|s)$", name)) or name.lower() in ("time", "t")
+    return bool(_TIME_SUFFIX.search(name)) or name.lower() in ("time", "t")
 
 
 def _whitespace_to_commas(raw: bytes) -> bytes:
@@ -612,9 +616,9 @@ def _read_parquet(path: Path, time_column: str | None):
 
 def _time_to_ns(path: Path, name: str, unit: str | None, t_raw: pd.Series, row_of) -> np.ndarray:
     if unit is None:
-        m = re.search(r"(?:^|_)(ns|us|ms|s)$", name)
+        m = _TIME_SUFFIX.search(name)
         if m:
-            unit = m.group(1)
+            unit = m.group(1).lower()
         elif name.lower() in ("time", "t"):
             unit = "s"
     if unit not in _TIME_UNITS:

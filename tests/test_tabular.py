@@ -200,3 +200,17 @@ def test_export_of_a_damaged_recording_leaves_no_partial_files(tmp_path):
     with pytest.raises(TableFormatError.__mro__[-3]):  # LcoError
         convert(src, tmp_path / "out.csv")
     assert sorted(x.name for x in tmp_path.iterdir()) == ["f.mcap"]
+
+
+@pytest.mark.parametrize("name, scale", [("Time_S", 1e9), ("TIME_MS", 1e6), ("t_US", 1e3)])
+def test_time_column_unit_suffix_is_read_whatever_its_case(tmp_path, name, scale):
+    """Exports capitalise their headers: ``Time_S`` is a time in seconds as ``time_s`` is
+    (it was read as a data column, and the table refused for want of a time)."""
+    csv = tmp_path / "caps.csv"
+    pd.DataFrame({name: np.arange(5) * 2, "v_out": np.ones(5)}).to_csv(csv, index=False)
+    mp = tmp_path / "map.toml"
+    mp.write_text('[channels.v_out]\nunit = "V"\nquantity = "voltage"\n')
+    imp = read_table(csv, mapping=load_unit_mapping(mp))
+    times = np.concatenate([b.times_ns() for b in imp.blocks])
+    assert np.array_equal(times, np.arange(5) * 2 * int(scale))
+    assert [c.name for c in imp.registry] == ["v_out"]  # the time is not a data channel
