@@ -108,9 +108,10 @@ def au_uncertainty(frequency_hz: float, damping_ratio: float, duration_s: float
 class AmbientFit:
     """One mode identified from ambient response.
 
-    ``sigma_*`` are the posterior standard deviations of the fit (the inverse Fisher
-    information of the band used); ``sigma_*_au`` are Au's uncertainty law, their limit for a
-    wide band, reported for test planning.
+    ``sigma_*`` are the standard deviations of the fit (the inverse Fisher information of
+    the band used, scaled by the residuals' dispersion and widened by the noise floor's
+    model uncertainty; see :func:`fit_ambient_mode`); ``sigma_*_au`` are Au's uncertainty
+    law, their limit for a wide band, reported for test planning.
     """
 
     frequency_hz: float
@@ -203,9 +204,9 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     with ``coloured``, ``S (f/f0)^gamma D + Se``: forcing whose PSD slopes across the band,
     as gust forcing does);
     the likelihood is maximised by Fisher scoring, whose information matrix also gives the
-    standard deviations. Those are widened by the fit with no floor, as far as the data
-    support it as well (Akaike weights): in a narrow band floor and skirt trade off, and
-    the information of one model does not show it.
+    standard deviations. Those are widened by the distance to a fit with no floor, as far
+    as the data support that fit as well (Akaike weights): in a narrow band floor and skirt
+    trade off, and the information of one model does not show it.
 
     Parameters
     ----------
@@ -260,31 +261,28 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     # The noise floor sits on a boundary (it cannot be negative) and, in a band only a few
     # half-power widths wide, cannot be told from the mode's skirts: where the data hold no
     # floor its estimate piles up against zero, takes some of the skirt, and the damping
-    # comes out low (8 % at zeta = 4.6 % in +-15 % of f, whatever the record length); with
-    # the floor held at zero the damping comes out high wherever there is one. The
-    # estimate stays the floor-free fit's (low, the safe side for flutter), but its
-    # standard deviation is the unconditional one of Buckland, Burnham & Augustin (1997)
-    # over both models, with Akaike weights (quasi-likelihood: scaled by the residuals'
-    # dispersion): a fit without the floor that the data support as well widens it by
-    # the distance between the two.
-    E, _ = _whittle_grad(p, fk, response, free)
+    # comes out low (at zeta = 4.6 % in +-15 % of f: 9 % at 30 s, 6.5 % at 120 s; the
+    # Fisher sigma of the one model does not show it); with no floor in the model the
+    # damping comes out high wherever there is one. The estimate stays that of the fit
+    # with the floor left free (low: the safe side for flutter). Its standard deviation
+    # adds the model uncertainty, as the unconditional variance of Buckland, Burnham &
+    # Augustin (1997) does, with Akaike weights (quasi-likelihood: scaled by the
+    # residuals' dispersion) but centred on the estimate reported: w1 s1 + w0 sqrt(s1^2 +
+    # d^2), s1 the fit's own sigma and d the distance to the fit without a floor. So it is
+    # never below s1, and grows by d as far as the data support that fit as well.
+    E, G = _whittle_grad(p, fk, response, free)
     phi = _dispersion(Sk / E - 1.0)  # of the larger model: the quasi-likelihood scale
+    W = G / E
+    cov = np.linalg.pinv(W @ W.T, rcond=1e-12) * phi
+    sd = np.sqrt(np.maximum(np.diag(cov)[:2], 0.0))
     free0 = [i for i in free if i != 3]
     q = p.copy()
     q[3] = floor
     q, nll_q = _score(q, free0, fk, Sk, response, floor)
-    fits = [(p, free, nll)]
     if np.isfinite(nll_q) and fk[0] <= q[0] <= fk[-1]:
-        fits.append((q, free0, nll_q))
-    qaic = np.array([2.0 * v / phi + 2.0 * len(fr) for _, fr, v in fits])
-    w = np.exp(-0.5 * (qaic - qaic.min()))
-    w /= w.sum()
-    sd = np.zeros(2)
-    for wi, (pi, fr, _) in zip(w, fits):
-        E, G = _whittle_grad(pi, fk, response, fr)
-        W = G / E
-        cov = np.linalg.pinv(W @ W.T, rcond=1e-12) * phi
-        sd += wi * np.sqrt(np.maximum(np.diag(cov)[:2], 0.0) + (pi[:2] - p[:2]) ** 2)
+        d_qaic = (2.0 * nll_q / phi + 2.0 * len(free0)) - (2.0 * nll / phi + 2.0 * len(free))
+        w0 = 1.0 / (1.0 + math.exp(min(0.5 * d_qaic, 700.0)))
+        sd = (1.0 - w0) * sd + w0 * np.sqrt(sd * sd + (q[:2] - p[:2]) ** 2)
     sf_au, sz_au = au_uncertainty(p[0], p[1], T)
     return AmbientFit(float(p[0]), float(p[1]), float(math.exp(p[2])), float(math.exp(p[3])),
                       float(sd[0]), float(sd[1]), sf_au, sz_au, T, (float(fk[0]), float(fk[-1])))

@@ -260,7 +260,7 @@ def test_ambient_sigma_holds_under_patchy_forcing():
     assert np.median(disp) < 1.25
 
 
-def test_ambient_sigma_covers_the_floor_skirt_trade_off_in_a_narrow_band():
+def test_ambient_sigma_covers_the_floor_skirt_trade_off_in_a_narrow_band(monkeypatch):
     """Issue 11 (ambient damping within 2 sigma in >= 90 %): in a band only +-2 half-power
     widths wide (+-10 % of f at zeta = 5 %), a flat floor and the mode's skirts trade off,
     and the positive floor's estimate piles up against zero: the damping comes out ~15 %
@@ -268,10 +268,18 @@ def test_ambient_sigma_covers_the_floor_skirt_trade_off_in_a_narrow_band():
     truth in 83-84 % of the windows below). The reference is the Whittle model itself:
     FFT ordinates drawn as independent exponentials about the exact acceleration PSD of
     the mode (plus a floor of 3 % of the peak in the second case), so any shortfall is the
-    estimator's. With the sigma widened by the fit without the floor (Akaike-weighted,
-    Buckland et al. 1997), coverage is >= 88 % in both, and the estimate itself is the
-    floor-free fit's, as before."""
+    estimator's. With the sigma widened by the distance to the fit without a floor
+    (Akaike-weighted), coverage is >= 88 % in both; the estimate is still the one with the
+    floor left free (low), and no sigma is below that fit's own (the second fit can only
+    widen it)."""
+    from telemetry_tools import modal_id
     from telemetry_tools.modal_id import _modal_psd, fit_ambient_mode
+
+    score = modal_id._score
+
+    def one_model(p, free, *args):  # the fit without a floor fails: the one model's sigma
+        p, nll = score(p, free, *args)
+        return (p, nll) if 3 in free else (p, math.inf)
 
     fs, n, f0, z0 = 100.0, 3000, 10.0, 0.05
     f = np.fft.rfftfreq(n, 1 / fs)
@@ -279,16 +287,24 @@ def test_ambient_sigma_covers_the_floor_skirt_trade_off_in_a_narrow_band():
         mean = _modal_psd(f + 1e-12, f0, z0, "acceleration")
         mean = mean + floor_rel * mean.max()
         rng = np.random.default_rng(11)
-        z, s = [], []
+        z, s, s1 = [], [], []
         for _ in range(200):
             amp = np.sqrt(mean * n * fs * rng.exponential(size=len(f)))
             spec = amp * np.exp(1j * rng.uniform(0, 2 * np.pi, len(f)))
             spec[0] = 0.0
-            fit = fit_ambient_mode(np.fft.irfft(spec, n), fs, f0, z0, band_hz=(9.0, 11.0))
-            if fit is not None:
-                z.append(fit.damping_ratio)
-                s.append(fit.sigma_damping_ratio)
-        z, s = np.array(z), np.array(s)
+            x = np.fft.irfft(spec, n)
+            fit = fit_ambient_mode(x, fs, f0, z0, band_hz=(9.0, 11.0))
+            if fit is None:
+                continue
+            with monkeypatch.context() as m:
+                m.setattr(modal_id, "_score", one_model)
+                alone = fit_ambient_mode(x, fs, f0, z0, band_hz=(9.0, 11.0))
+            assert alone.damping_ratio == fit.damping_ratio  # the estimate is unchanged
+            z.append(fit.damping_ratio)
+            s.append(fit.sigma_damping_ratio)
+            s1.append(alone.sigma_damping_ratio)
+        z, s, s1 = np.array(z), np.array(s), np.array(s1)
         assert len(z) >= 195
+        assert np.all(s >= s1 * (1 - 1e-12))
         assert np.mean(np.abs(z - z0) <= 2 * s) >= 0.88, (floor_rel, np.mean(np.abs(z - z0) <= 2 * s))
-        assert np.mean(z) / z0 < 1.0  # still on the low side: not traded for a high bias
+        assert np.mean(np.abs(z - z0) <= 2 * s1) < 0.86  # what the one model's sigma gave
