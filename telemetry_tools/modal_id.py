@@ -282,7 +282,13 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     if np.isfinite(nll_q) and fk[0] <= q[0] <= fk[-1]:
         d_qaic = (2.0 * nll_q / phi + 2.0 * len(free0)) - (2.0 * nll / phi + 2.0 * len(free))
         w0 = 1.0 / (1.0 + math.exp(min(0.5 * d_qaic, 700.0)))
-        sd = (1.0 - w0) * sd + w0 * np.sqrt(sd * sd + (q[:2] - p[:2]) ** 2)
+        E0, G0 = _whittle_grad(q, fk, response, free0)
+        W0 = G0 / E0
+        sd0 = np.sqrt(np.maximum(np.diag(np.linalg.pinv(W0 @ W0.T, rcond=1e-12) * phi)[:2], 0))
+        # of the distance, only what stands out of the two fits' own sampling difference
+        # (variance s1^2 - s0^2 when the smaller model holds, Hausman 1978) is a bias
+        bias2 = np.maximum((q[:2] - p[:2]) ** 2 - np.maximum(sd * sd - sd0 * sd0, 0.0), 0.0)
+        sd = (1.0 - w0) * sd + w0 * np.sqrt(sd * sd + bias2)
     sf_au, sz_au = au_uncertainty(p[0], p[1], T)
     return AmbientFit(float(p[0]), float(p[1]), float(math.exp(p[2])), float(math.exp(p[3])),
                       float(sd[0]), float(sd[1]), sf_au, sz_au, T, (float(fk[0]), float(fk[-1])))
