@@ -268,8 +268,9 @@ def fit_ambient_mode(x: np.ndarray, fs: float, f_guess: float, z_guess: float,
     # adds the model uncertainty, as the unconditional variance of Buckland, Burnham &
     # Augustin (1997) does, with Akaike weights (quasi-likelihood: scaled by the
     # residuals' dispersion) but centred on the estimate reported: w1 s1 + w0 sqrt(s1^2 +
-    # d^2), s1 the fit's own sigma and d the distance to the fit without a floor. So it is
-    # never below s1, and grows by d as far as the data support that fit as well.
+    # b^2), s1 the fit's own sigma and b the part of its distance d to the fit without a
+    # floor that is not sampling noise. So it is never below s1, and grows by b as far as
+    # the data support that fit as well.
     E, G = _whittle_grad(p, fk, response, free)
     phi = _dispersion(Sk / E - 1.0)  # of the larger model: the quasi-likelihood scale
     W = G / E
