@@ -268,10 +268,10 @@ def test_ambient_sigma_covers_the_floor_skirt_trade_off_in_a_narrow_band(monkeyp
     truth in 83-84 % of the windows below). The reference is the Whittle model itself:
     FFT ordinates drawn as independent exponentials about the exact acceleration PSD of
     the mode (plus a floor of 3 % of the peak in the second case), so any shortfall is the
-    estimator's. With the sigma widened by the distance to the fit without a floor
-    (Akaike-weighted), coverage is >= 88 % in both; the estimate is still the one with the
-    floor left free (low), and no sigma is below that fit's own (the second fit can only
-    widen it)."""
+    estimator's. With the sigma widened by the distance to the fit without a floor, as far
+    as it stands out of sampling noise (Akaike-weighted), coverage is >= 88 % in both; the
+    estimate is still the one with the floor left free (low), and no sigma is below that
+    fit's own (the second fit can only widen it)."""
     from telemetry_tools import modal_id
     from telemetry_tools.modal_id import _modal_psd, fit_ambient_mode
 
