@@ -55,9 +55,9 @@ def ar_coefficients(history: np.ndarray, order: int) -> np.ndarray | None:
         # One root at a time, by deflation (divide out z - r, multiply in z - r'): the
         # others stay where they were, as a rebuild from all 64 roots would not.
         c = np.concatenate([[1.0], -a]).astype(complex)
-        for r in roots[big]:
-            new = r / abs(r) if abs(r) <= 1.001 else 1.0 / np.conj(r)
-            c = np.polymul(np.polydiv(c, np.array([1.0, -r]))[0], np.array([1.0, -new]))
+        for root in roots[big]:
+            new = root / abs(root) if abs(root) <= 1.001 else 1.0 / np.conj(root)
+            c = np.polymul(np.polydiv(c, np.array([1.0, -root]))[0], np.array([1.0, -new]))
         a = -np.real(c[1:])
         # if round-off still leaves a root outside, pull them all in radially (a_k c^k
         # has roots c r), and give up if even that fails

@@ -163,7 +163,6 @@ def _score(p, free, fk, Sk, response, floor):
     """Fisher scoring of the Whittle likelihood over the parameters ``free``, from ``p``;
     the noise floor (p[3]) is held at or above ``floor``. Returns (p, nll)."""
     nll = _whittle_nll(p, fk, Sk, response)
-    lim_all = np.array([0.5 * p[1] * p[0], 0.5 * p[1], 2.0, 2.0, 1.0])
     for _it in range(60):
         E, G = _whittle_grad(p, fk, response, free)
         W = G / E
@@ -171,8 +170,7 @@ def _score(p, free, fk, Sk, response, floor):
         grad = W @ (Sk / E - 1.0)  # d log-likelihood / d p
         step = np.linalg.lstsq(info, grad, rcond=1e-12)[0]
         # trust region: a fraction of the half-power width, a factor e^2 in the levels
-        lim_all[:2] = 0.5 * p[1] * p[0], 0.5 * p[1]
-        lim = lim_all[free]
+        lim = np.array([0.5 * p[1] * p[0], 0.5 * p[1], 2.0, 2.0, 1.0])[free]
         step *= min(1.0, float(np.min(lim / np.maximum(np.abs(step), 1e-300))))
         lam = 1.0
         while lam > 1e-4:
