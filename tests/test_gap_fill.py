@@ -42,11 +42,8 @@ def test_the_prediction_never_grows(order):
     t = np.arange(2000) / fs
     x = np.exp(1.5 * t) * np.sin(2 * np.pi * 7 * t)
     a = ar_coefficients(x, order)
-    assert a is None or np.all(np.abs(np.roots(np.r_[1.0, -a])) <= 1.0 + 1e-9)
+    assert a is not None and np.all(np.abs(np.roots(np.r_[1.0, -a])) <= 1.0 + 1e-9)
     pred = predict(x[:, None], 2000, order=order)
-    if a is None:
-        assert pred is None
-        return
     assert np.all(np.isfinite(pred)) and np.max(np.abs(pred)) <= 2 * np.max(np.abs(x))
     assert np.max(np.abs(pred[-500:])) < 0.5 * np.max(np.abs(pred[:500]))
 
