@@ -52,16 +52,17 @@ def kernel_dispatchers() -> dict:
 
 
 def uncached_kernels() -> list[str]:
-    """Kernels with no cache index on disk yet (they would compile at their first call).
-    Reads numba's cache locator; an unknown layout counts as not cached."""
+    """Kernels with no fresh cache index on disk (they would compile at their first call):
+    none yet, or one written for an older version of their source file (numba keeps it,
+    but loads nothing from it). Reads numba's cache locator; an unknown layout counts as
+    not cached."""
     missing = []
     for name, disp in kernel_dispatchers().items():
         try:
-            path = disp._cache._cache_file._index_path  # numba's FunctionCache layout
+            fresh = bool(disp._cache._cache_file._load_index())  # numba's FunctionCache layout
         except AttributeError:
-            missing.append(name)
-            continue
-        if not os.path.exists(path):
+            fresh = False
+        if not fresh:
             missing.append(name)
     return missing
 
