@@ -204,6 +204,47 @@ def _background(t2, keep, lp_ring, lp_skip, lp_head, lp_n, lg_p, lg_w, delay):
 
 
 @njit(cache=True)
+def _other_rises(tr, f, a_true, run_s, col, band_idx, fcs, own_coh, lg_p, lg_w, ready_w, sh_p,
+                 sh_ok, sos, fs, lp_ring, lp_skip, lp_head, lp_n, lp_delay, h_max, rises, dens):
+    """How far the channel's other bands have risen above their backgrounds while a line at
+    ``f`` (``a_true`` g before any band's gain) ran on bank track ``tr``: fills ``rises``
+    (rms over the last second against the background, the line's own leakage taken out)
+    and ``dens`` (the background power per Hz of centre) and returns how many it filled.
+
+    The bands used are those of the same channel two or more steps from ``tr`` whose
+    background is ready (over the same stretch as the line's own: the run and its build-up
+    left out) and that pass none of the line's harmonics 2..``h_max`` at half gain or more
+    (a freeplay's impacts raise those bands), nor hold the line's leakage for more than
+    half of their power (they cannot show what the turbulence did)."""
+    m = 0
+    for t2 in range(col.shape[0]):
+        if (t2 == tr or col[t2] != col[tr] or not own_coh[t2] or not sh_ok[t2]
+                or abs(band_idx[t2] - band_idx[tr]) < 2):
+            continue
+        p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip, lp_head,
+                             lp_n, lg_p, lg_w, lp_delay[t2])
+        if w2 < ready_w[t2] or p2 <= 0:
+            continue
+        bg = p2 / w2
+        harm = False
+        for h in range(2, h_max + 1):
+            harm = harm or _gain(sos, t2, h * f, fs) >= 0.5
+        if harm:
+            continue
+        # the line's own leakage into this band, as its complex envelope sees it (the mean
+        # over one 1/fc segment of a tone off the centre by df: sinc(df / fc))
+        x = math.pi * (f - fcs[t2]) / fcs[t2]
+        sinc = math.sin(x) / x if x != 0 else 1.0
+        leak = 0.5 * a_true * _gain(sos, t2, f, fs) * abs(sinc)
+        if leak * leak > 0.5 * sh_p[t2]:
+            continue
+        rises[m] = math.sqrt((sh_p[t2] - leak * leak) / bg)
+        dens[m] = bg / fcs[t2]
+        m += 1
+    return m
+
+
+@njit(cache=True)
 def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
                    lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
                    lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
@@ -247,34 +288,14 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
                     floor = min(floor, p2 / w2 / fcs[t2])
     f2 = floor_ratio * floor_ratio
     own_informed = floor_ratio <= 0 or p0 / w0 >= f2 * floor * fcs[tr]
-    informed = 0
-    a_true = amp / max(_gain(sos, tr, f, fs), 1e-6)
-    m = 0
     rises = np.empty(col.shape[0])
-    for t2 in range(col.shape[0]):
-        if (t2 == tr or col[t2] != col[tr] or not own_coh[t2] or not sh_ok[t2]
-                or abs(band_idx[t2] - band_idx[tr]) < 2):
-            continue
-        # over the same stretch as the line's own background (their power now is the
-        # last second's)
-        p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip, lp_head,
-                             lp_n, lg_p, lg_w, lp_delay[t2])
-        if w2 < ready_w[t2] or p2 <= 0:
-            continue
-        bg = p2 / w2
-        # the line's own second and third harmonics (a freeplay's impacts) raise their bands
-        if _gain(sos, t2, 2.0 * f, fs) >= 0.5 or _gain(sos, t2, 3.0 * f, fs) >= 0.5:
-            continue
-        # the line's own leakage into this band, as its complex envelope sees it (the mean
-        # over one 1/fc segment of a tone off the centre by df: sinc(df / fc))
-        x = math.pi * (f - fcs[t2]) / fcs[t2]
-        sinc = math.sin(x) / x if x != 0 else 1.0
-        leak = 0.5 * a_true * _gain(sos, t2, f, fs) * abs(sinc)
-        if leak * leak > 0.5 * sh_p[t2]:
-            continue  # the line holds this band: it cannot show what the turbulence did
-        rises[m] = math.sqrt((sh_p[t2] - leak * leak) / bg)
-        m += 1
-        if bg >= f2 * floor * fcs[t2]:
+    dens = np.empty(col.shape[0])
+    m = _other_rises(tr, f, amp / max(_gain(sos, tr, f, fs), 1e-6), run_s, col, band_idx, fcs,
+                     own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, lp_ring, lp_skip,
+                     lp_head, lp_n, lp_delay, 3, rises, dens)
+    informed = 0
+    for k in range(m):
+        if dens[k] >= f2 * floor:
             informed += 1
     if m < 2 or not (own_informed or informed >= 2):
         return -1
@@ -319,7 +340,8 @@ def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_
 @njit(cache=True)
 def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cyc_peak, cyc_n,
                      cyc_head, sos, fs, fcs, lg_p, lg_w, ready_w, lp_ring, lp_skip, lp_head,
-                     lp_n, lp_delay, lock_tol, cv_max, excess_min, m2, phase_r):
+                     lp_n, lp_delay, lock_tol, cv_max, excess_min, m2, phase_r, band_idx,
+                     sh_p, sh_ok):
     """Whether an oscillation at ``f`` (its run began at ``t_run0``, peak
     ``amp`` on bank track ``tr``) carries a phase-locked harmonic: another bank track of
     the channel whose band passes 2f or 3f (gain >= 0.7) ran through the same stretch at
@@ -328,7 +350,13 @@ def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cy
     the fundamental: the mean resultant of h x the fundamental's phase at their starts at
     least ``phase_r``), more than
     ``excess_min`` times its own background level, while the fundamental also stands that
-    far above its own.
+    far above its own; both relative to the common rise of the channel's other bands
+    (the median of :func:`_other_rises`, those passing none of the line's first seven
+    harmonics; 1 when fewer than two can say). A rise of every band (take-off, a patch)
+    leaves the backgrounds stale, and a chance lock of a few coherence times then stands
+    far above them (independent seed 610157, with a quarter-octave bank: a 13.9 Hz mode's
+    skirt in the 30 Hz band 4.7 s after take-off, R = 0.91 over 19 cycles, 4.0 times the
+    ground run's noise). Such an oscillation is judged by coherence.
 
     A linear mode's random response has no harmonics, and two modes would have to sit at
     a ratio of 2 or 3 to within ``lock_tol`` and keep their phases together; the harmonics
@@ -339,6 +367,14 @@ def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cy
     p0, w0 = _background(tr, int(math.ceil(run_s * fcs[tr])), lp_ring, lp_skip, lp_head, lp_n,
                          lg_p, lg_w, lp_delay[tr])
     if w0 < ready_w[tr] or p0 <= 0 or amp <= excess_min * 2.0 * math.sqrt(p0 / w0):
+        return False
+    rises = np.empty(col.shape[0])
+    dens = np.empty(col.shape[0])
+    m = _other_rises(tr, f, amp / max(_gain(sos, tr, f, fs), 1e-6), run_s, col, band_idx, fcs,
+                     own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, lp_ring, lp_skip,
+                     lp_head, lp_n, lp_delay, 7, rises, dens)
+    rise = max(np.median(rises[:m]), 1.0) if m >= 2 else 1.0
+    if amp <= excess_min * rise * 2.0 * math.sqrt(p0 / w0):
         return False
     K = cyc_t0.shape[1]
     for h in range(2, 4):
@@ -383,7 +419,8 @@ def _locked_harmonic(tr, f, amp, t_run0, run_s, col, own_coh, cyc_t0, cyc_t1, cy
                 continue
             p2, w2 = _background(t2, int(math.ceil(run_s * fcs[t2])), lp_ring, lp_skip,
                                  lp_head, lp_n, lg_p, lg_w, lp_delay[t2])
-            if w2 >= ready_w[t2] and p2 > 0 and a2 > excess_min * 2.0 * math.sqrt(p2 / w2):
+            if w2 >= ready_w[t2] and p2 > 0 and \
+                    a2 > excess_min * rise * 2.0 * math.sqrt(p2 / w2):
                 return True
     return False
 
@@ -815,7 +852,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                     tr, f_run, a_now, t_run0, run_s, col, own_coh, cyc_t0,
                                     cyc_t1, cyc_peak, cyc_n, cyc_head, sos, fs, fcs, lg_p,
                                     lg_w, ready_w, lp_ring, lp_skip, lp_head, lp_n, lp_delay,
-                                    lock_tol, 2.0 * env_cv, harm_excess, M2, harm_r)
+                                    lock_tol, 2.0 * env_cv, harm_excess, M2, harm_r,
+                                    band_idx, sh_p, sh_ok)
                         if line:
                             # a line standing alone: no run of coherence times is needed
                             n_coh = 1e-9  # > 0: still the evidence test, not the legacy rules

@@ -73,9 +73,12 @@ class LcoConfig:
     bands_hz : tuple of (float, float)
         Wide band-pass bands (Hz), one track per channel and band; the first also watches
         for a divergent oscillation.
-    bank_hz, bank_per_octave : (float, float), int
+    bank_hz, bank_per_octave, bank_width_octaves : (float, float), int, float or None
         A bank of narrow bands covering ``bank_hz``, ``bank_per_octave`` to the octave
-        (each half an octave wide, so that neighbours overlap); 0: none. A line well
+        (0: none), each ``bank_width_octaves`` wide (narrower than the spacing leaves
+        gaps; None: 1.5 times the spacing, so that neighbours overlap: a quarter
+        octave at the default 6 to the octave, half an octave at the 3 of issue 11's
+        first bank). A line well
         above the random response beside it stands out in a narrow band long before it
         does in the wide one.
     k_sigma : float
@@ -100,7 +103,7 @@ class LcoConfig:
         How many coherence times of the band's own random response an LCO must stay
         steady (frequency and envelope) for: narrow-band random response does so for
         about one (docs/detectors.md: the evidence test). Default 6, with the bank
-        (``bank_per_octave = 3``) that measures it. 0: off, the amplitude rules of issue 4
+        (``bank_per_octave``) that measures it. 0: off, the amplitude rules of issue 4
         (an oscillation above ``abs_limit_g`` qualifies whatever the background), which
         raise false alarms on the random response of a lightly damped mode (about 17 an
         hour on the independent family).
@@ -148,7 +151,8 @@ class LcoConfig:
         starting at the same phase of the fundamental (mean resultant length of h x the
         fundamental's phase at their starts at least ``harmonic_phase_r``), and both it and
         the fundamental stand more than ``harmonic_excess`` times above their bands'
-        background levels. A linear mode's random response has no harmonics; a freeplay
+        background levels times the common rise of the channel's other bands (those
+        passing none of the first seven harmonics). A linear mode's random response has no harmonics; a freeplay
         LCO's fill the bank, so that it never stands alone. ``harmonic_lock_tolerance = 0``:
         off (``harmonic_phase_r = 0`` only drops the phase test).
     divergent_excess : float
@@ -190,7 +194,8 @@ class LcoConfig:
     channels: tuple[str, ...] | None = None
     bands_hz: tuple[tuple[float, float], ...] = ((4.0, 40.0),)
     bank_hz: tuple[float, float] = (4.0, 40.0)
-    bank_per_octave: int = 3
+    bank_per_octave: int = 6
+    bank_width_octaves: float | None = None
     k_sigma: float = 6.0
     abs_limit_g: float = 0.5
     min_amplitude_g: float = 0.02
@@ -222,7 +227,7 @@ class LcoConfig:
     line_memory_s: float = 1.0
     line_delay_s: float = 4.0
     line_background_s: float = 30.0
-    line_ready_s: float = 1.0
+    line_ready_s: float = 2.0
     line_floor_ratio: float = 2.0
     harmonic_lock_tolerance: float = 0.005
     harmonic_excess: float = 4.0
@@ -266,6 +271,8 @@ class LcoConfig:
             (0 < self.bank_hz[0] < self.bank_hz[1],
              f"bank_hz={self.bank_hz} must have 0 < low < high"),
             (self.bank_per_octave >= 0, f"bank_per_octave={self.bank_per_octave} must be >= 0"),
+            (self.bank_width_octaves is None or 0 < self.bank_width_octaves <= 2,
+             f"bank_width_octaves={self.bank_width_octaves} must be None or in (0, 2] octaves"),
             (self.coherence_times >= 0, f"coherence_times={self.coherence_times} must be >= 0"),
             (1 <= self.coherence_lag_max <= 1000,
              f"coherence_lag_max={self.coherence_lag_max} must be in [1, 1000] cycles"),
@@ -309,22 +316,27 @@ class LcoConfig:
     @property
     def track_bands(self) -> tuple[tuple[float, float], ...]:
         """Every band watched: ``bands_hz``, then the bank."""
-        return self.bands_hz + octave_bank(*self.bank_hz, self.bank_per_octave)
+        width = self.bank_width_octaves
+        if width is None:
+            width = 1.5 / max(self.bank_per_octave, 1)
+        return self.bands_hz + octave_bank(*self.bank_hz, self.bank_per_octave, width)
 
     @classmethod
     def from_dict(cls, data) -> "LcoConfig":
         return config_from(cls, data, "[lco]")
 
 
-def octave_bank(lo_hz: float, hi_hz: float, per_octave: int) -> tuple[tuple[float, float], ...]:
+def octave_bank(lo_hz: float, hi_hz: float, per_octave: int,
+                width_octaves: float = 0.5) -> tuple[tuple[float, float], ...]:
     """Bands centred ``per_octave`` to the octave from ``lo_hz`` (the first centre a half step
-    above it) up to ``hi_hz``, each from fc / 2^(1/4) to fc x 2^(1/4) (half an octave)."""
+    above it) up to ``hi_hz``, each from fc / 2^(w/2) to fc x 2^(w/2) (``width_octaves`` w)."""
     if per_octave <= 0:
         return ()
     r = 2.0 ** (1.0 / per_octave)
+    half = 2.0 ** (width_octaves / 2.0)
     fc, out = lo_hz * math.sqrt(r), []
     while fc < hi_hz:
-        out.append((fc / 2 ** 0.25, min(fc * 2 ** 0.25, 1.125 * hi_hz)))
+        out.append((fc / half, min(fc * half, 1.125 * hi_hz)))
         fc *= r
     return tuple(out)
 

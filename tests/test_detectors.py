@@ -547,7 +547,7 @@ def test_growth_is_reported_after_the_first_channel_of_an_oscillation_ends():
 
 # -- issue 11: LCO versus narrow-band random response (the evidence test, the default) -----
 
-EVIDENCE = dict(bank_per_octave=3, coherence_times=6.0)  # the defaults, said out loud
+EVIDENCE = dict(bank_per_octave=6, bank_width_octaves=0.25, coherence_times=6.0)  # the defaults, said out loud
 
 
 def test_coherence_time_of_a_mode_s_random_response_is_one_over_two_pi_zeta():
@@ -563,7 +563,7 @@ def test_coherence_time_of_a_mode_s_random_response_is_one_over_two_pi_zeta():
                              modes=(Mode(10.0, zeta, 0.3, 0.1),),
                              turbulence=Turbulence(sigma_log=0.0), accel_noise_g=0.001)
         rec = generate(spec)
-        cfg = LcoConfig(bank_hz=(10.0 / math.sqrt(2), 12.0), bank_per_octave=1,
+        cfg = LcoConfig(bank_hz=(10.0 / math.sqrt(2), 12.0), bank_per_octave=1, bank_width_octaves=0.5,
                         coherence_times=6.0,
                         coherence_memory_cycles=3000.0, coherence_lag_max=80,
                         channels=("AZ_ELEV_TIP",))
@@ -655,7 +655,7 @@ def _declared_after_80_percent(rec, onsets, f_hz):
 
 
 def _evidence_onsets(rec, **extra):
-    cfg = PipelineConfig(lco=LcoConfig(**EVIDENCE, **extra))
+    cfg = PipelineConfig(lco=LcoConfig(**{**EVIDENCE, **extra}))
     return [e for e in Pipeline(rec.registry, cfg).run(rec.blocks) if e.kind.value == "lco_onset"]
 
 
@@ -692,7 +692,9 @@ def test_take_off_out_of_the_sensor_noise_is_not_a_line_standing_alone():
     from testgen import draw_spec, generate
 
     rec = generate(draw_spec(1271, band_rms_g=0.3))
-    assert _evidence_onsets(rec, line_floor_ratio=0.0)
+    # the half-octave bank (3 to the octave) of the time, whose background was ready after 1 s
+    assert _evidence_onsets(rec, line_floor_ratio=0.0, bank_per_octave=3,
+                            bank_width_octaves=None, line_ready_s=1.0)
     assert not _evidence_onsets(rec)
 
 
@@ -715,6 +717,24 @@ def test_an_lco_with_a_phase_locked_harmonic_is_declared_without_waiting_for_coh
     assert fast <= 2.5, fast
     slow = _evidence_onsets(rec, harmonic_lock_tolerance=0.0)
     assert _declared_after_80_percent(rec, slow, 7.0) > fast + 4.0
+
+
+def test_a_chance_phase_lock_after_take_off_is_judged_against_the_common_rise():
+    """Independent recording 610157 (a 13.9 Hz mode of 1.7 % damping, a 10 s ground run):
+    4.7 s after take-off, with the quarter-octave bank, the band passing 28 Hz held the
+    mode's skirt, rising with the turbulence out of the ground run's sensor noise, and ran
+    19 cycles at 2.02 times the mode's frequency with a mean resultant of 0.91 (0.9
+    needed) at 4.0 times its background (4 needed): the phase-locked harmonic rule raised a
+    false KNOCK IT OFF at 14.7 s. Every band of the channel had risen with it; judged
+    against that common rise (as the line rule judges a line), it is no harmonic. The
+    first 20 s, so that the test stays short: no alarm."""
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(610157, band_rms_g=0.3))
+    assert rec.truth.modes == ((pytest.approx(13.91, abs=0.01), pytest.approx(0.0173, abs=1e-4)),)
+    blocks = [b for b in rec.blocks if b.end_ns <= 20_000_000_000]
+    cfg = PipelineConfig(lco=LcoConfig(**EVIDENCE))
+    assert not [e for e in Pipeline(rec.registry, cfg).run(blocks) if e.kind.value == "lco_onset"]
 
 
 def test_two_modes_at_three_to_one_are_not_a_phase_locked_harmonic():
@@ -779,28 +799,33 @@ def test_a_beat_of_two_modes_in_one_band_gives_the_default_coherence_time():
     assert not _evidence_onsets(generate(draw_spec(1092, band_rms_g=None)))
 
 
-@pytest.mark.xfail(strict=True, reason="known miss of the evidence test (docs/detectors.md)")
-def test_known_miss_an_lco_beside_two_beating_modes():
+def test_an_lco_beside_two_beating_modes_is_found_in_the_quarter_octave_bank():
     """Tuning seed 505: a 1.7 g LCO at 14.6 Hz (6x the band rms) beside modes at 10.2 and
-    11.4 Hz. Its band's background level is a quarter of the LCO, too high for a line
-    standing alone; the two modes beat in it, so its coherence time is the default, and
-    the LCO (8.6 s, over random response) is not steady for 96 cycles. The amplitude rules
-    and the evidence test before the beat rule declared it (the latter on the beat's short
-    coherence reading, the error that gave seed 1092's false alarm). Strict: it fails
-    when the detector finds it, so that this note is then removed."""
+    11.4 Hz. In the half-octave bank (3 to the octave, issue 11's first bank) its band
+    also passed both modes (at 0.10 and 0.26 of its gain at 14.6 Hz): its background level
+    was a quarter of the LCO, too high for a line standing alone, and the two modes beat
+    in it, so its coherence time was the default and the LCO (8.6 s, over random
+    response) was not steady for 96 cycles: a known miss, kept as a strict expected
+    failure. The quarter-octave band (the default since) passes them at 0.05 and 0.09,
+    and the line stands alone there (declared 0.7 s after its first steady cycle)."""
     from testgen import draw_spec, generate
 
     rec = generate(draw_spec(505, lco=True, lco_ratio=6.0))
     iv = rec.truth.lco_intervals[0]
-    on = [e for e in _evidence_onsets(rec) if iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]]
-    assert on
+
+    def found(**extra):
+        return [e for e in _evidence_onsets(rec, **extra)
+                if iv["t_start_ns"] - 1e9 <= e.t_ns <= iv["t_end_ns"]]
+
+    assert found()
+    assert not found(bank_per_octave=3, bank_width_octaves=None, line_ready_s=1.0)
 
 
 def test_lost_packets_are_carried_across_on_a_prediction_not_a_filter_restart():
     """A 5 Hz LCO with a 3rd harmonic of 40 % in calm air (the phase-locked harmonic case at
     a lower frequency, where a third-octave band settles for 1.5 s after a restart) loses a
     50 ms packet every 0.7 s from its start. Carried across on a prediction, the filters keep
-    their cycles: declared within 1.5 s of the undamaged recording's declaration, and the
+    their cycles: declared within 2 s of the undamaged recording's declaration, and the
     detector counts the holes it filled. Restarting the filters after each hole
     (``gap_fill_order = 0``, the behaviour before) cut the run of steady cycles into pieces
     shorter than the harmonic test's, and the LCO waited for the coherence time."""
@@ -824,7 +849,9 @@ def test_lost_packets_are_carried_across_on_a_prediction_not_a_filter_restart():
     _, whole = declared(whole_blocks)
     p, carried = declared(blocks)
     _, restarted = declared(blocks, gap_fill_order=0)
-    assert whole <= 3.0, whole
-    assert carried <= whole + 1.5, (whole, carried)
+    # 2.2 s with the half-octave bank; a quarter-octave band at 5 Hz takes 1.2 s longer to
+    # settle to a steady envelope
+    assert whole <= 4.0, whole
+    assert carried <= whole + 2.0, (whole, carried)  # 1.53 s later in the quarter-octave bank
     assert p.lco.filled_gaps == (len(lost), 50 * len(lost))
     assert restarted > carried + 4.0, (carried, restarted)
