@@ -350,6 +350,7 @@ class _Episode:
     primary: str                                 # the channel that declared it first
     tracks: dict = field(default_factory=dict)   # (group key, track) in LCO now -> channel
     peaks: dict = field(default_factory=dict)    # channel -> peak amplitude (g)
+    freqs: dict = field(default_factory=dict)    # (group key, track) in LCO now -> its Hz
 
 
 @dataclass
@@ -565,10 +566,16 @@ class LcoDetector:
                 np.concatenate([t_fill, t]), n)
 
     def _episode_for(self, state: LcoState) -> _Episode | None:
-        """The oscillation in progress at this frequency (within 5 %), if any."""
+        """The oscillation in progress at this frequency (within 5 % of its own or of one
+        of its tracks' frequencies), if any. The kernel lets a track join an oscillation
+        on the evidence of any track in LCO within 5 % of it; judged against the episode's
+        first frequency alone, a track that joined through another (independent seed
+        753001: 11.38 Hz, through a track at 11.0 Hz, of an LCO declared at 10.76 Hz) was
+        a new KNOCK IT OFF that no evidence test had passed."""
         best = None
         for ep in dict.fromkeys(self._episodes.values()):  # each once, in a fixed order
-            r = abs(state.frequency_hz / ep.frequency_hz - 1)
+            r = min(abs(state.frequency_hz / f - 1)
+                    for f in (ep.frequency_hz, *ep.freqs.values()))
             if ep.tracks and r < 0.05 and (best is None or r < best[0]):
                 best = (r, ep)
         return None if best is None else best[1]
@@ -588,6 +595,7 @@ class LcoDetector:
                 self.context.when_available(state.t_onset_ns, self._hinge or (), build,
                                             known_ns=state.declared_ns)
             ep.tracks[(key, tr)] = ch
+            ep.freqs[(key, tr)] = f
             ep.peaks[ch] = max(ep.peaks.get(ch, 0.0), amp)
             self._episodes[(key, tr)] = ep
             return None
@@ -618,6 +626,7 @@ class LcoDetector:
         if ep is None:
             ep = _Episode(f, onset_ns, ch, {}, {ch: peak})
         ep.tracks.pop((key, tr), None)
+        ep.freqs.pop((key, tr), None)
         if ep.tracks and ch == ep.primary and ch not in ep.tracks.values():
             # the first channel has ended while the oscillation goes on: its largest
             # remaining channel now speaks for it (growth is reported there)

@@ -737,6 +737,25 @@ def test_a_chance_phase_lock_after_take_off_is_judged_against_the_common_rise():
     assert not [e for e in Pipeline(rec.registry, cfg).run(blocks) if e.kind.value == "lco_onset"]
 
 
+def test_a_track_that_joins_an_lco_through_another_track_raises_no_second_alarm():
+    """Independent recording 753001 (held out until this test used it): an LCO at 10.9 Hz
+    (4.4 times the band rms) beside a 2 % mode at 11.3 Hz. The kernel lets a track join an
+    oscillation in progress when it runs within 5 % of any track in LCO; a band at 11.0 Hz
+    joined, then the mode's random response at 11.38 Hz joined through it, 0.7 s after the
+    LCO ended. Matched against the episode's first frequency (10.76 Hz, 5.8 % away) alone,
+    that join was a second KNOCK IT OFF outside the LCO. One alarm, and the episode names
+    both channels."""
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(753001, lco=True, lco_ratio=3.0))
+    iv = rec.truth.lco_intervals[0]
+    ev = Pipeline(rec.registry, PipelineConfig(lco=LcoConfig(**EVIDENCE))).run(rec.blocks)
+    on = [e for e in ev if e.kind.value == "lco_onset"]
+    assert len(on) == 1 and iv["t_start_ns"] <= on[0].t_ns <= iv["t_end_ns"]
+    ends = [e for e in ev if e.kind.value == "lco_end"]
+    assert len(ends) == 1 and set(ends[0].channels) == {"AZ_ELEV_TIP", "AZ_FUS_AFT"}
+
+
 def test_two_modes_at_three_to_one_are_not_a_phase_locked_harmonic():
     """Random response of two 1.2 % modes at 6 and 18 Hz (exactly 3:1) for 600 s of patchy
     turbulence: the 18 Hz band now and then runs at three times the 6 Hz band's frequency,
