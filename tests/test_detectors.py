@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 from dataclasses import replace
 
 import numpy as np
@@ -838,6 +839,27 @@ def test_an_lco_beside_two_beating_modes_is_found_in_the_quarter_octave_bank():
 
     assert found()
     assert not found(bank_per_octave=3, bank_width_octaves=None, line_ready_s=1.0)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="known miss of the quarter-octave bank (docs/detectors.md)")
+def test_known_miss_the_first_tunnel_lco_at_4_9_hz():
+    """The tunnel sweep of ``bench_detection.py`` (scenario ``conner_tunnel_sweep``, freeplay
+    kick 1.5 x 2.12 deg, seed 2002): its first test point's LCO at 4.9 Hz (1.56 g on the
+    trailing-edge accelerometer, 12 s, in calm air) was declared at 22.3 s by the
+    half-octave bank (3 to the octave), through its phase-locked 3rd harmonic. The
+    quarter-octave bank does not declare it within the test point (with
+    ``harmonic_excess = 3`` it does, at 23.8 s): its harmonic stands less than 4 times
+    above its band's background there. Strict: it fails when the detector finds it, so
+    that this note is then removed."""
+    c = load_scenario("conner_tunnel_sweep")
+    sc = replace(c, test_points=tuple(replace(tp, kick_deg=1.5 * 2.12) for tp in c.test_points),
+                 seed=2002)
+    sim = FlightSimulator(sc)
+    rec = types.SimpleNamespace(registry=sim.registry,
+                                blocks=[b for b in sim.run() if b.end_ns <= 34_000_000_000])
+    on = [e for e in _evidence_onsets(rec) if 20e9 <= e.t_ns <= 33e9]
+    assert on
 
 
 def test_lost_packets_are_carried_across_on_a_prediction_not_a_filter_restart():
