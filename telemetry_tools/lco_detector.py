@@ -570,7 +570,7 @@ class LcoDetector:
         of its tracks' frequencies), if any. The kernel lets a track join an oscillation
         on the evidence of any track in LCO within 5 % of it; judged against the episode's
         first frequency alone, a track that joined through another (independent seed
-        753001: 11.38 Hz, through a track at 11.0 Hz, of an LCO declared at 10.76 Hz) was
+        753001: 11.38 Hz, through a track between it and an LCO declared at 10.76 Hz) was
         a new KNOCK IT OFF that no evidence test had passed."""
         best = None
         for ep in dict.fromkeys(self._episodes.values()):  # each once, in a fixed order

@@ -741,9 +741,9 @@ def test_a_chance_phase_lock_after_take_off_is_judged_against_the_common_rise():
 def test_a_track_that_joins_an_lco_through_another_track_raises_no_second_alarm():
     """Independent recording 753001 (held out until this test used it): an LCO at 10.9 Hz
     (4.4 times the band rms) beside a 2 % mode at 11.3 Hz. The kernel lets a track join an
-    oscillation in progress when it runs within 5 % of any track in LCO; a band at 11.0 Hz
-    joined, then the mode's random response at 11.38 Hz joined through it, 0.7 s after the
-    LCO ended. Matched against the episode's first frequency (10.76 Hz, 5.8 % away) alone,
+    oscillation in progress when it runs within 5 % of any track in LCO, so the mode's
+    random response at 11.38 Hz joined through a track that had joined before it, 0.7 s
+    after the LCO ended. Matched against the episode's first frequency (10.76 Hz, 5.8 % away) alone,
     that join was a second KNOCK IT OFF outside the LCO. One alarm, and the episode names
     both channels."""
     from testgen import draw_spec, generate
