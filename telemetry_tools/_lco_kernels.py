@@ -247,11 +247,12 @@ def _other_rises(tr, f, a_true, run_s, col, band_idx, fcs, own_coh, lg_p, lg_w, 
 @njit(cache=True)
 def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh, lg_p,
                    lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max, lp_ring,
-                   lp_skip, lp_head, lp_n, lp_delay, floor_ratio):
+                   lp_skip, lp_head, lp_n, lp_delay, floor_ratio, own_informs):
     """1 if an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
     is a line standing alone (docs/detectors.md), 0 if it is not, -1 if the other bands
-    cannot say (fewer than two usable, or none above the noise floor) or its own background
-    is not ready. A line standing alone: its band above ``excess_min`` times its
+    cannot say (fewer than two usable) or its own background is not ready, -2 if its band
+    and the others judged sat at the sensor's noise floor (a ground run, calm air: no
+    background says how the turbulence drives them). A line standing alone: its band above ``excess_min`` times its
     own background level (the rms envelope of its random response) times the common rise
     of the channel's other bands, none of which has risen more than ``regime_max``.
 
@@ -264,6 +265,11 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     band alone to rise ``excess_min`` times, its mode's damping must have fallen
     ``excess_min`` squared times. A rise of every band (take-off, a patch) is another
     regime, judged by coherence.
+
+    ``own_informs``: whether the line's own band standing above the sensor's floor is
+    enough to judge by (the line rule), or at least two of the other bands must (a
+    divergent run: in a channel of one mode, the other bands hold little but the sensor's
+    noise and under-read a rise of the turbulence, as after take-off).
     """
     p0, w0 = _background(tr, int(math.ceil(run_s * fcs[tr])), lp_ring, lp_skip, lp_head, lp_n,
                          lg_p, lg_w, lp_delay[tr])
@@ -297,7 +303,9 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     for k in range(m):
         if dens[k] >= f2 * floor:
             informed += 1
-    if m < 2 or not (own_informed or informed >= 2):
+    if not ((own_informs and own_informed) or informed >= 2):
+        return -2  # every band judged sat at the sensor's floor: nothing to judge against
+    if m < 2:
         return -1
     # every other band within the regime; the line's excess against their common rise
     return 1 if rises[:m].max() <= regime_max and \
@@ -315,7 +323,14 @@ def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     other bands cannot say (sensor noise, the line's own leakage), ``excess_min`` x
     ``regime_max`` times above it. The envelope of a lightly damped mode's random response
     rises steadily out of each fade for a fraction of its coherence time, by 1.5 times or
-    more; it seldom reaches twice its rms level. True when the channel has no bank."""
+    more; it seldom reaches twice its rms level.
+
+    Returns 1 (grown out), 0 (not), or 2 when the band and the others sat at the sensor's
+    noise floor until the run: then no background says what the random response is (a
+    mode rising with the turbulence just after take-off grows at every cycle out of its
+    first fade; independent seed 900212, 2.9 times over 8 cycles to 0.15 g, 2 s after a
+    ground run), and the growth must outlast the coherence of a 1 % mode instead (the
+    caller's test). 1 when the channel has no bank."""
     best, g_best = -1, 0.0
     for t2 in range(col.shape[0]):
         if col[t2] == col[tr] and own_coh[t2]:
@@ -323,18 +338,20 @@ def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_
             if g2 > g_best:
                 best, g_best = t2, g2
     if best < 0:
-        return True
+        return 1
     amp = amp_g * g_best
     v = _alone_verdict(best, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_coh,
                        lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs, excess_min, regime_max,
-                       lp_ring, lp_skip, lp_head, lp_n, lp_delay, floor_ratio)
+                       lp_ring, lp_skip, lp_head, lp_n, lp_delay, floor_ratio, False)
     if v >= 0:
-        return v == 1  # judged against the other bands (a patch that raised them: no)
+        return v  # judged against the other bands (a patch that raised them: no)
+    if v == -2:
+        return 2
     p0, w0 = _background(best, int(math.ceil(run_s * fcs[best])), lp_ring, lp_skip, lp_head,
                          lp_n, lg_p, lg_w, lp_delay[best])
     if w0 < ready_w[best] or p0 <= 0:
-        return True  # no background yet: the amplitude rules decide, as before the bank
-    return amp > excess_min * regime_max * 2.0 * math.sqrt(p0 / w0)
+        return 1  # no background yet: the amplitude rules decide, as before the bank
+    return 1 if amp > excess_min * regime_max * 2.0 * math.sqrt(p0 / w0) else 0
 
 
 @njit(cache=True)
@@ -837,7 +854,7 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                     tr, f_run, a_now, run_s, col, band_idx, band_lo, band_hi,
                                     fcs, own_coh, lg_p, lg_w, ready_w, sh_p, sh_ok, sos, fs,
                                     excess_min, regime_max, lp_ring, lp_skip, lp_head, lp_n,
-                                    lp_delay, floor_ratio) == 1
+                                    lp_delay, floor_ratio, True) == 1
                             if not line:
                                 # the oscillation already declared on another track (another
                                 # channel, a neighbouring band): the evidence was the
@@ -883,16 +900,35 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                     tr, res[1], res[2], n_use, col, cyc_t0, cyc_t1, cyc_peak,
                                     cyc_n, cyc_head, period_tol, sos, fs, in_lco, lco_f):
                                 continue  # the fundamental's track declares it
-                            if res[0] and res[6] and coh_times > 0 and div_excess > 0 and \
-                                    not _grows_alone(tr, res[1], res[2],
+                            if res[0] and res[6] and coh_times > 0 and div_excess > 0:
+                                grown = _grows_alone(tr, res[1], res[2],
                                                      (ti - cyc_t0[tr, q0]) / 1e9
                                                      + LINE_BUILD_UP_S, col, band_idx,
                                                      band_lo, band_hi, fcs, own_coh, lg_p,
                                                      lg_w, ready_w, sh_p, sh_ok, sos, fs,
                                                      div_excess, regime_max, lp_ring,
                                                      lp_skip, lp_head, lp_n, lp_delay,
-                                                     floor_ratio):
-                                continue  # random response rising out of a fade
+                                                     floor_ratio)
+                                if grown == 0:
+                                    continue  # random response rising out of a fade
+                                n_long = int(math.ceil(coh_default))
+                                if grown == 2 and n_long > n_use:
+                                    # out of the sensor's floor: the growth must outlast
+                                    # the coherence of a 1 % mode's random response
+                                    if cyc_n[tr] < n_long:
+                                        continue
+                                    for k in range(n_long):
+                                        q = (cyc_head[tr] - n_long + k) % K
+                                        periods[k] = (cyc_t1[tr, q] - cyc_t0[tr, q]) / 1e9
+                                        peaks[k] = cyc_peak[tr, q]
+                                    q0 = (cyc_head[tr] - n_long) % K
+                                    res = _qualify(periods[:n_long], peaks[:n_long], ptol,
+                                                   tol, band_lo[tr], band_hi[tr],
+                                                   growth_factor, True, cyc_bg[tr, q0],
+                                                   k_sigma, abs_limit, min_amp, env_cv, sos,
+                                                   tr, fs, n_coh)
+                                    if not (res[0] and res[6]):
+                                        continue
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
                                 _, f, amp, background, sf, sa, divergent, gn = res
                                 lco_gain[tr] = gn

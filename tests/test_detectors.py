@@ -307,19 +307,24 @@ def test_lco_on_a_steady_sine_with_a_lost_packet_is_one_lco():
     assert len(kinds(ev, "lco_onset")) == 2
 
 
-def test_divergent_oscillation_is_declared_while_it_grows():
-    """A 12 Hz oscillation growing 8 % per cycle (negative damping of -1.2 %) never has a
-    steady envelope; it is declared as divergent within 8 cycles of exceeding the
-    threshold, long before it would settle."""
+@pytest.mark.parametrize(("t_on_s", "cycles"), [(2.0, 10), (8.0, 20)])
+def test_divergent_oscillation_is_declared_while_it_grows(t_on_s, cycles):
+    """A 12 Hz oscillation growing 8 % per cycle (negative damping of -1.2 %) out of the
+    sensor's noise never has a steady envelope; it is declared as divergent long before it
+    would settle: within 10 cycles of the start of its growth while the bank's backgrounds
+    are not ready (2 s into the record), and within 20 once they are, but sat at the noise
+    floor (8 s): then no background says what the random response would be, and the growth
+    must outlast the coherence of a 1 % mode's random response (16 cycles)."""
     rng = np.random.default_rng(6)
-    t = np.arange(int(6 * 2000)) / 2000
-    a = 0.02 * np.exp(np.log(1.08) * 12 * np.clip(t - 2.0, 0, None))
-    x = np.where(t > 2.0, a * np.sin(2 * np.pi * 12 * t), 0.0) + 0.005 * rng.standard_normal(len(t))
+    t = np.arange(int((t_on_s + 4.0) * 2000)) / 2000
+    a = 0.02 * np.exp(np.log(1.08) * 12 * np.clip(t - t_on_s, 0, None))
+    x = np.where(t > t_on_s, a * np.sin(2 * np.pi * 12 * t), 0.0) \
+        + 0.005 * rng.standard_normal(len(t))
     on = kinds(_lco_events(_accel_blocks(x)), "lco_onset")
     assert on and on[0].value("divergent").value == 1.0
     assert "DIVERGENT" in on[0].message
     declared = on[0].t_ns / 1e9 + on[0].value("declared_after").value
-    assert declared < 2.0 + 20 / 12  # within 20 cycles of the start of the growth
+    assert declared < t_on_s + cycles / 12
 
 
 @pytest.mark.parametrize("f_hz", [4.5, 36.0])
@@ -782,6 +787,25 @@ def test_random_response_rising_out_of_a_fade_is_not_a_divergent_oscillation():
     rec = generate(draw_spec(100039, band_rms_g=0.3))
     old = _evidence_onsets(rec, divergent_excess=0.0)
     assert old and "DIVERGENT" in old[0].message
+    assert not _evidence_onsets(rec)
+
+
+def test_a_mode_rising_with_the_turbulence_after_take_off_is_not_a_divergent_oscillation():
+    """Independent recording 900212 (a fresh seed, run once before this test used it): a
+    ground run, then one 1.4 % mode at 13.0 Hz whose response builds up with the
+    turbulence over 5 s. Out of its first fade its envelope grew at each of 8 cycles, 2.9
+    times to 0.15 g, 2 s after take-off: KNOCK IT OFF: DIVERGENT OSCILLATION. Its band's
+    background stood just above the sensor's floor (2.2 times in rms, the ground run and
+    the first second of turbulence), and the other bands, holding nothing but the
+    sensor's noise and the mode's skirt, had risen 1.5-2.9 times, under-reading the
+    turbulence's rise. A divergent run is now judged against the other bands only when at
+    least two of them stand above the floor; otherwise it must keep growing for 16 cycles.
+    ``line_floor_ratio = 0`` (no floor guard) shows the old behaviour."""
+    from testgen import draw_spec, generate
+
+    rec = generate(draw_spec(900212))
+    old = _evidence_onsets(rec, line_floor_ratio=0.0)
+    assert old and "DIVERGENT" in old[0].message and 11.0 < old[0].t_ns / 1e9 < 13.0
     assert not _evidence_onsets(rec)
 
 
