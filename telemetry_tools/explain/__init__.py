@@ -1,0 +1,45 @@
+"""Where a simulation and a recording differ, and which physics the model left out.
+
+The pure core of ``lco explain`` (issue 12). This first part holds the analyst's linear
+model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
+flight condition, inputs and outputs bound to recorded channels, process and measurement
+noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
+grid. It knows no recording format and no UI.
+"""
+
+from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
+from ._model import (
+    FORMAT_VERSION,
+    SCHEDULE_QUANTITIES,
+    Joint,
+    LinearModel,
+    ModelInput,
+    ModelOutput,
+    ProcessNoise,
+    ScheduledMatrix,
+    ScheduleVariable,
+    load_model,
+    model_document,
+    parse_model,
+    save_model,
+)
+
+__all__ = [
+    "FORMAT_VERSION",
+    "SCHEDULE_QUANTITIES",
+    "Joint",
+    "LinearModel",
+    "LinearResponse",
+    "ModelInput",
+    "ModelOutput",
+    "ProcessNoise",
+    "ScheduledMatrix",
+    "ScheduleVariable",
+    "load_model",
+    "model_document",
+    "parse_model",
+    "save_model",
+    "simulate_linear",
+    "steady_state",
+    "zoh",
+]

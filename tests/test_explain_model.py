@@ -1,0 +1,206 @@
+"""The linear model file of `lco explain` (docs/model_format.md) and flying it."""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from telemetry_tools.errors import ConfigError, LcoError, ValidationError
+from telemetry_tools.explain import (
+    load_model,
+    model_document,
+    parse_model,
+    save_model,
+    simulate_linear,
+)
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "model_format.md"
+
+
+def _example_doc() -> dict:
+    """The complete example of docs/model_format.md, read from the document itself (so the
+    documentation cannot drift from what the reader accepts)."""
+    text = DOC.read_text(encoding="utf-8")
+    (block,) = re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+    return tomllib.loads(block)
+
+
+def _example():
+    return parse_model(_example_doc(), "docs/model_format.md")
+
+
+def test_the_documented_example_is_read_with_its_shapes_and_bindings():
+    m = _example()
+    assert m.states == ("alpha_dot", "alpha")
+    assert [i.name for i in m.inputs] == ["delta_cmd", "hm_q", "hm_qnz", "gust"]
+    assert m.inputs[2].channels == ("dynamic_pressure", "load_factor")
+    assert m.A.shape == (2, 2) and m.B.shape == (2, 4) and m.C.shape == (2, 2)
+    assert m.D.shape == (2, 4)
+    assert m.noise[0].spectrum == "dryden" and m.noise[0].airspeed == "u_tas"
+    (j,) = m.joints
+    assert j.stiffness == 8000.0 and list(j.output_feedback) == [1.0, 0.0]
+    # the hinge moment the gauge reads is the joint's nominal moment k (alpha - delta)
+    x, u = np.array([0.3, 0.01]), np.array([0.004, 0.0, 0.0, 0.0])
+    d, _ = j.relative(x, u)
+    A, B, C, D = m.matrices({"q": 0.0, "rho_u": 0.0, "u_tas": 0.0})
+    assert (C @ x + D @ u)[0] == pytest.approx(j.stiffness * d)
+    # ... and its feedback is where that moment enters: -k d / I on alpha''
+    assert (A @ x + B @ u)[0] == pytest.approx(-4.0 * 0.3 + j.feedback[0] * j.stiffness * d)
+
+
+def test_affine_schedule_is_const_plus_each_variable_times_its_matrix():
+    m = _example()
+    p = {"q": 12_000.0, "rho_u": 180.0, "u_tas": 200.0}
+    A = m.A.at(p)
+    want = np.array([[-4.0 - 0.008 * 180.0, -16000.0 - 0.02 * 12_000.0], [1.0, 0.0]])
+    np.testing.assert_allclose(A, want, rtol=0, atol=1e-12)
+    assert m.B.at(p)[0, 3] == pytest.approx(0.02 * 12_000.0)
+    # the schedule variables from flight quantities: rho U is their product
+    v = m.schedule_values({"dynamic_pressure_pa": np.array([1e4]),
+                           "density_kgpm3": np.array([0.9]),
+                           "true_airspeed_mps": np.array([200.0])})
+    assert v["rho_u"][0] == pytest.approx(180.0) and v["q"][0] == 1e4
+
+
+def test_save_and_load_give_back_the_same_model(tmp_path):
+    m = _example()
+    path = save_model(m, tmp_path / "m.toml")
+    back = load_model(path)
+    assert model_document(back) == model_document(m)
+    for k in ("A", "B", "C", "D"):
+        a, b = getattr(m, k), getattr(back, k)
+        np.testing.assert_array_equal(a.const, b.const)
+        assert [n for n, _ in a.terms] == [n for n, _ in b.terms]
+
+
+def test_a_step_of_the_command_against_the_analytic_second_order_response():
+    """alpha'' + 2 zeta w alpha' + w^2 alpha = w_c^2 delta from rest, delta a step: the exact
+    solution 1 - exp(-zeta w t) (cos wd t + zeta w / wd sin wd t), scaled. The zero-order
+    hold is exact for a step, so the two agree to rounding."""
+    m = _example()
+    q, rho_u = 12_000.0, 180.0
+    fs = 2000.0
+    t_ns = np.round(np.arange(4000) * 1e9 / fs).astype(np.int64)
+    u = np.zeros((t_ns.size, 4))
+    u[:, 0] = 0.01
+    r = simulate_linear(m, t_ns, u, {"q": q, "rho_u": rho_u, "u_tas": 200.0},
+                        x0=np.zeros(2))
+    k_eff = 16000.0 + 0.02 * q  # per unit inertia
+    c_eff = 4.0 + 0.008 * rho_u
+    w = math.sqrt(k_eff)
+    zeta = c_eff / (2 * w)
+    wd = w * math.sqrt(1 - zeta ** 2)
+    t = t_ns / 1e9
+    final = 16000.0 * 0.01 / k_eff
+    exact = final * (1 - np.exp(-zeta * w * t) * (np.cos(wd * t)
+                                                  + zeta * w / wd * np.sin(wd * t)))
+    np.testing.assert_allclose(r.x[:, 1], exact, rtol=0, atol=1e-12)
+    # the gauge reads K (alpha - delta)
+    np.testing.assert_allclose(r.y[:, 0], 8000.0 * (exact - 0.01), rtol=0, atol=1e-8)
+    assert list(r.rediscretised) == [0]
+
+
+def test_flying_a_varying_schedule_against_scipy_zoh_piece_by_piece():
+    """The flight condition changes at known samples: with rel_tol = 0 every change
+    discretises again, and each piece matches scipy's cont2discrete + dlsim from the state
+    the last piece ended in. With rel_tol = 5 % the small steps are held."""
+    m = _example()
+    rng = np.random.default_rng(12)
+    fs = 1000.0
+    N = 3000
+    t_ns = np.round(np.arange(N) * 1e9 / fs).astype(np.int64)
+    u = np.column_stack([0.01 * rng.standard_normal(N), 50 + 10 * rng.standard_normal(N),
+                         np.zeros(N), 0.002 * rng.standard_normal(N)])
+    q = np.repeat([10_000.0, 10_200.0, 14_000.0], N // 3)
+    sched = {"q": q, "rho_u": 0.015 * q, "u_tas": 200.0}
+    r = simulate_linear(m, t_ns, u, sched)
+    assert list(r.rediscretised) == [0, 1000, 2000]
+    x = r.x[0]
+    for a in (0, 1000, 2000):
+        A, B, C, D = m.matrices({"q": q[a], "rho_u": 0.015 * q[a], "u_tas": 200.0})
+        Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), 1 / fs, method="zoh")
+        _, y, xs = signal.dlsim((Ad, Bd, Cd, Dd, 1 / fs), u[a:a + 1000], x0=x)
+        np.testing.assert_allclose(r.y[a:a + 1000], y, rtol=1e-9, atol=1e-9)
+        x = Ad @ xs[-1] + Bd @ u[a + 999]
+    held = simulate_linear(m, t_ns, u, sched, rel_tol=0.05)
+    assert list(held.rediscretised) == [0, 2000]  # 10 000 -> 10 200 is within 5 %
+
+
+def test_a_table_is_held_from_each_listed_value_to_the_next():
+    doc = _example_doc()
+    a0 = doc["matrices"]["A"]["const"]
+    doc["matrices"]["A"] = {"table_variable": "q", "table_at": [0.0, 10_000.0],
+                            "table": [a0, [[-5.0, -17000.0], [1.0, 0.0]]]}
+    m = parse_model(doc, "table.toml")
+    assert m.A.at({"q": 9_999.0})[0, 1] == -16000.0
+    assert m.A.at({"q": 10_000.0})[0, 1] == -17000.0
+    assert m.A.at({"q": 50_000.0})[0, 1] == -17000.0
+    assert m.A.at({"q": -1.0})[0, 1] == -16000.0  # below the table: its first entry
+
+
+@pytest.mark.parametrize(("edit", "says"), [
+    (lambda d: d["model"].update(colour="red"), "unknown key(s) ['colour'] in [model]"),
+    (lambda d: d["matrices"]["B"].update(const=[[0.0, 1.0], [0.0, 0.0]]),
+     "[matrices.B].const has shape (2, 2), expected (2, 4)"),
+    (lambda d: d["schedule"].update(qbar={"dynamic_pressure_psf": 1}),
+     "[schedule].qbar uses ['dynamic_pressure_psf']"),
+    (lambda d: d["matrices"]["A"].update(terms={"mach2": [[0.0, 0.0], [0.0, 0.0]]}),
+     "[matrices.A].terms.mach2 names no schedule variable"),
+    (lambda d: d["noise"][0].update(input="delta_cmd"),
+     "is bound to channels ('excitation',)"),
+    (lambda d: d["noise"][0].update(input="turbulence"),
+     "input 'turbulence' is not an input"),
+    (lambda d: d["joints"][0].update(output_feedback={"strain": 1.0}),
+     "output_feedback names ['strain'], not outputs"),
+    (lambda d: d["inputs"].append(dict(d["inputs"][0])), "input 'delta_cmd' is named twice"),
+    (lambda d: d["model"].update(format_version=2), "format_version = 2"),
+    (lambda d: d["inputs"][2].update(channels=["a", "b", "c"]), "names 3 channels"),
+    (lambda d: d["matrices"]["A"].update(table_variable="q", table_at=[0.0], table=[[[0.0]]]),
+     "either affine (const, terms) or a table"),
+])
+def test_a_bad_model_file_is_refused_naming_the_field(edit, says):
+    doc = _example_doc()
+    edit(doc)
+    with pytest.raises(ConfigError) as e:
+        parse_model(doc, "bad.toml")
+    assert says in str(e.value) and "bad.toml" in str(e.value)
+    assert isinstance(e.value, ValueError) and isinstance(e.value, LcoError)
+
+
+def test_a_missing_or_broken_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="no such model file"):
+        load_model(tmp_path / "none.toml")
+    (tmp_path / "x.toml").write_text("[model\nname = 1", encoding="utf-8")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_model(tmp_path / "x.toml")
+
+
+def test_flying_needs_every_input_and_schedule_variable_on_an_even_grid():
+    m = _example()
+    t = np.arange(10, dtype=np.int64) * 1_000_000
+    with pytest.raises(ValidationError, match=r"needs \(10, 4\)"):
+        simulate_linear(m, t, np.zeros((10, 3)), {"q": 1.0, "rho_u": 1.0, "u_tas": 1.0})
+    with pytest.raises(ValidationError, match=r"scheduled on \['rho_u', 'u_tas'\]"):
+        simulate_linear(m, t, np.zeros((10, 4)), {"q": 1.0})
+    t2 = t.copy()
+    t2[5] += 300_000
+    with pytest.raises(ValidationError, match="not evenly spaced"):
+        simulate_linear(m, t2, np.zeros((10, 4)), {"q": 1.0, "rho_u": 1.0, "u_tas": 1.0})
+
+
+def test_the_explain_core_knows_no_format_ui_or_simulator():
+    """The pure core imports none of the edge's libraries (a fresh interpreter: other tests
+    have loaded them into this one)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, telemetry_tools.explain; print(sorted({m.split('.')[0] for m in "
+            "sys.modules} & {'dash', 'plotly', 'rerun', 'mcap', 'simulator', 'testgen'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
