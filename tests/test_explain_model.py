@@ -204,3 +204,33 @@ def test_the_explain_core_knows_no_format_ui_or_simulator():
             "sys.modules} & {'dash', 'plotly', 'rerun', 'mcap', 'simulator', 'testgen'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_descriptor_model_flies_as_its_explicit_form():
+    """E x' = A x + B u with E = diag(I, 1) scheduled on rho (an apparent mass I + rho m_a):
+    the same flight as the explicit model whose first row is divided by E's, and a
+    singular E is refused naming the schedule values."""
+    doc = _example_doc()
+    # write the example as I_eff alpha'' = ...: multiply the alpha'' rows by I_eff = 0.5 + 0.2 rho
+    rho = 0.9
+    i_eff = 0.5 + 0.2 * rho
+    doc["schedule"]["rho"] = {"density_kgpm3": 1}
+    doc["matrices"]["E"] = {"const": [[0.5, 0.0], [0.0, 1.0]],
+                            "terms": {"rho": [[0.2, 0.0], [0.0, 0.0]]}}
+    for k in ("A", "B"):
+        d = doc["matrices"][k]
+        d["const"][0] = [v * 0.5 for v in d["const"][0]]
+        for name in d.get("terms", {}):
+            d["terms"][name][0] = [v * 0.5 for v in d["terms"][name][0]]
+    desc = parse_model(doc, "descriptor.toml")
+    plain = _example()
+    p = {"q": 12_000.0, "rho_u": 180.0, "u_tas": 200.0, "rho": rho}
+    A1, B1, _, _ = desc.matrices(p)
+    A0, B0, _, _ = plain.matrices(p)
+    np.testing.assert_allclose(A1[0], A0[0] * 0.5 / i_eff, rtol=1e-12)
+    np.testing.assert_allclose(B1[0], B0[0] * 0.5 / i_eff, rtol=1e-12)
+    np.testing.assert_allclose(A1[1], A0[1], rtol=1e-12)
+    back = parse_model(model_document(desc), "again.toml")
+    np.testing.assert_array_equal(back.E.terms[0][1], desc.E.terms[0][1])
+    with pytest.raises(ValidationError, match="singular"):
+        desc.matrices({**p, "rho": -2.5})

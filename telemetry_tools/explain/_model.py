@@ -18,7 +18,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ValidationError
 
 __all__ = [
     "FORMAT_VERSION",
@@ -182,6 +182,7 @@ class LinearModel:
     joints: tuple[Joint, ...] = ()
     source: str = "<model>"
     meta: Mapping[str, object] = field(default_factory=dict)
+    E: ScheduledMatrix | None = None  # descriptor: E x' = A x + B u (None: identity)
 
     @property
     def n_states(self) -> int:
@@ -198,8 +199,17 @@ class LinearModel:
         return {v.name: v.value(quantities) for v in self.schedule}
 
     def matrices(self, p: Mapping[str, float]) -> tuple[np.ndarray, ...]:
-        """(A, B, C, D) at schedule values ``p``."""
-        return self.A.at(p), self.B.at(p), self.C.at(p), self.D.at(p)
+        """(A, B, C, D) of x' = A x + B u, y = C x + D u at schedule values ``p`` (a
+        descriptor model's E taken out: E^-1 A, E^-1 B)."""
+        A, B = self.A.at(p), self.B.at(p)
+        if self.E is not None:
+            E = self.E.at(p)
+            try:
+                A, B = np.linalg.solve(E, A), np.linalg.solve(E, B)
+            except np.linalg.LinAlgError:
+                raise ValidationError(f"{self.source}: [matrices.E] is singular at {dict(p)}; "
+                                      "a descriptor model needs an invertible E") from None
+        return A, B, self.C.at(p), self.D.at(p)
 
 
 # -- reading ----------------------------------------------------------------------------------
@@ -337,7 +347,9 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
         raise ConfigError(f"{f}: the model has no [[outputs]]: nothing to compare with the "
                           "recording")
 
-    mats = _keys(f, "[matrices]", doc["matrices"], {"A", "B", "C", "D"}, {"A", "B", "C"})
+    mats = _keys(f, "[matrices]", doc["matrices"], {"E", "A", "B", "C", "D"},
+                 {"A", "B", "C"})
+    E = _matrix(f, "E", mats, (n, n), variables) if "E" in mats else None
     A = _matrix(f, "A", mats, (n, n), variables)
     B = _matrix(f, "B", mats, (n, m), variables)
     C = _matrix(f, "C", mats, (p, n), variables)
@@ -389,7 +401,7 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
     _unique(f, "joint", [j.name for j in joints])
     model = LinearModel(str(head["name"]), states, units, tuple(inputs), tuple(outputs),
                         tuple(schedule), A, B, C, D, tuple(noise), tuple(joints), f,
-                        MappingProxyType({"description": head.get("description", "")}))
+                        MappingProxyType({"description": head.get("description", "")}), E)
     return model
 
 
@@ -416,6 +428,8 @@ def model_document(model: LinearModel) -> dict:
                      "noise_rms": o.noise_rms} for o in model.outputs],
         "matrices": {k: _matrix_doc(getattr(model, k)) for k in ("A", "B", "C", "D")},
     }
+    if model.E is not None:
+        doc["matrices"]["E"] = _matrix_doc(model.E)
     if model.noise:
         doc["noise"] = [{k: v for k, v in (("input", w.input), ("spectrum", w.spectrum),
                                             ("sigma", w.sigma), ("length_m", w.length_m),
