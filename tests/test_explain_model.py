@@ -39,7 +39,7 @@ def test_the_documented_example_is_read_with_its_shapes_and_bindings():
     m = _example()
     assert m.states == ("alpha_dot", "alpha")
     assert [i.name for i in m.inputs] == ["delta_cmd", "hm_q", "hm_qnz", "gust"]
-    assert m.inputs[2].channels == ("dynamic_pressure", "load_factor")
+    assert m.inputs[2].channels == ("role:q", "role:nz")
     assert m.A.shape == (2, 2) and m.B.shape == (2, 4) and m.C.shape == (2, 2)
     assert m.D.shape == (2, 4)
     assert m.noise[0].spectrum == "dryden" and m.noise[0].airspeed == "u_tas"
@@ -153,7 +153,7 @@ def test_a_table_is_held_from_each_listed_value_to_the_next():
     (lambda d: d["matrices"]["A"].update(terms={"mach2": [[0.0, 0.0], [0.0, 0.0]]}),
      "[matrices.A].terms.mach2 names no schedule variable"),
     (lambda d: d["noise"][0].update(input="delta_cmd"),
-     "is bound to channels ('excitation',)"),
+     "is bound to channels ('role:excitation',)"),
     (lambda d: d["noise"][0].update(input="turbulence"),
      "input 'turbulence' is not an input"),
     (lambda d: d["joints"][0].update(output_feedback={"strain": 1.0}),

@@ -4,9 +4,11 @@ The pure core of ``lco explain`` (issue 12). This first part holds the analyst's
 model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
 flight condition, inputs and outputs bound to recorded channels, process and measurement
 noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
-grid. It knows no recording format and no UI.
+grid, bound to a recording's channels by name or by role. It knows no recording format
+and no UI.
 """
 
+from ._drive import ModelDrive, check_stable, drive_from_blocks
 from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
 from ._model import (
     FORMAT_VERSION,
@@ -30,11 +32,14 @@ __all__ = [
     "Joint",
     "LinearModel",
     "LinearResponse",
+    "ModelDrive",
     "ModelInput",
     "ModelOutput",
     "ProcessNoise",
     "ScheduledMatrix",
     "ScheduleVariable",
+    "check_stable",
+    "drive_from_blocks",
     "load_model",
     "model_document",
     "parse_model",

@@ -1,0 +1,192 @@
+"""A recording's measured inputs, flight condition and outputs on a model's terms.
+
+From telemetry blocks (any source: replayed, imported, simulated) and the analyst's
+:class:`~telemetry_tools.explain.LinearModel`: every channel the model names, found by name
+or by role (``role:q``), held from sample to sample onto one uniform grid (the way a
+recorder holds a 50 Hz parameter in a fast table), in the model's units; the schedule
+variables from the flight quantities (airspeed and density through the ISA from Mach and
+pressure altitude); and a check that the model is stable where the recording flew it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from .. import atmosphere as atm
+from ..blocks import Block
+from ..channels import ChannelRegistry, resolve_roles
+from ..errors import UnknownChannelError, ValidationError
+from ..units import factor_to_canonical
+from ._model import LinearModel
+
+__all__ = ["ModelDrive", "drive_from_blocks", "check_stable"]
+
+#: flight quantity -> (role, canonical unit of the role's quantity -> quantity's unit)
+_ROLE_OF = {"dynamic_pressure_pa": "q", "mach": "mach", "nz_g": "nz"}
+
+
+@dataclass(frozen=True)
+class ModelDrive:
+    """A recording on a model's terms, on the uniform grid ``t_ns``: inputs ``u`` (samples
+    x inputs, model units; unmeasured inputs are 0 here, their spectrum is the model's),
+    ``measured`` (samples x outputs: each output's channel over its scale, model units),
+    the schedule variables, and which channel played each of the model's names."""
+
+    t_ns: np.ndarray
+    u: np.ndarray
+    measured: np.ndarray
+    schedule: Mapping[str, np.ndarray]
+    bound: Mapping[str, str]
+
+
+def _series(blocks: list[Block], channel: str) -> tuple[np.ndarray, np.ndarray]:
+    t, x = [], []
+    for b in blocks:
+        if channel in b.channels:
+            t.append(b.times_ns())
+            x.append(np.asarray(b.column(channel), float))
+    return np.concatenate(t), np.concatenate(x)
+
+
+def _held(t_src: np.ndarray, x_src: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The latest sample at or before each grid time (sample and hold)."""
+    k = np.searchsorted(t_src, t, side="right") - 1
+    return x_src[np.clip(k, 0, None)]
+
+
+def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegistry,
+                      rate_hz: float | None = None) -> ModelDrive:
+    """Bind ``model`` to a recording.
+
+    The grid runs at ``rate_hz`` (default: the fastest rate among the channels the model
+    names) over the stretch where every one of them has data.
+
+    Raises
+    ------
+    UnknownChannelError
+        A channel or role the model names is not in the recording (the message lists every
+        one that is missing and what the recording has).
+    ValidationError
+        A schedule quantity needs a role the recording lacks (Mach and pressure altitude for
+        airspeed and density).
+    """
+    blocks = list(blocks)
+    roles = resolve_roles(registry)
+    names = [s.name for s in registry]
+    missing: list[str] = []
+
+    def channel(ref: str, who: str) -> str | None:
+        if ref.startswith("role:"):
+            ch = roles.get(ref[5:])
+            if ch is None:
+                missing.append(f"{who}: {ref} (no channel plays role {ref[5:]!r})")
+            return ch
+        if ref not in registry:
+            missing.append(f"{who}: {ref}")
+            return None
+        return ref
+
+    bound: dict[str, str] = {}
+    want: dict[str, list[str | None]] = {}
+    for i in model.inputs:
+        want[f"input {i.name}"] = [channel(c, f"input {i.name!r}") for c in i.channels]
+    for o in model.outputs:
+        want[f"output {o.name}"] = [channel(o.channel, f"output {o.name!r}")]
+    needs = {q for v in model.schedule for q in v.powers}
+    flight_roles = set()
+    for q in needs:
+        if q in _ROLE_OF:
+            flight_roles.add(_ROLE_OF[q])
+        elif q in ("true_airspeed_mps", "density_kgpm3"):
+            flight_roles |= {"mach", "altitude"} if q == "true_airspeed_mps" else {"altitude"}
+        elif q == "prandtl_glauert":
+            flight_roles.add("mach")
+    for r in sorted(flight_roles):
+        want[f"schedule {r}"] = [channel(f"role:{r}", f"the schedule ({sorted(needs)})")]
+    if missing:
+        raise UnknownChannelError(
+            f"model {model.name!r} ({model.source}) names what the recording does not have: "
+            f"{'; '.join(missing)}. The recording has {names}; bind by name, or by role "
+            f"with 'role:NAME' (roles found: "
+            f"{ {k: v for k, v in roles.channels.items() if v} })")
+
+    used = sorted({c for cs in want.values() for c in cs if c})
+    series = {c: _series(blocks, c) for c in used}
+    empty = [c for c, (t, _) in series.items() if t.size == 0]
+    if empty:
+        raise ValidationError(f"channels {empty} are registered but the recording holds no "
+                              f"sample of them; model {model.name!r} needs them")
+    if rate_hz is None:
+        rate_hz = max(registry.get(c).rate_hz for c in used)
+    t0 = max(t[0] for t, _ in series.values())
+    t1 = min(t[-1] for t, _ in series.values())
+    if t1 <= t0:
+        raise ValidationError(f"the channels {used} do not overlap in time")
+    n = int(np.floor((t1 - t0) * rate_hz / 1e9)) + 1
+    t = t0 + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+
+    def on_grid(c: str) -> np.ndarray:
+        spec = registry.get(c)
+        return _held(*series[c], t) * factor_to_canonical(spec.quantity, spec.unit, c)
+
+    u = np.zeros((n, len(model.inputs)))
+    for k, i in enumerate(model.inputs):
+        chans = want[f"input {i.name}"]
+        if chans:
+            v = np.ones(n)
+            for c in chans:
+                v = v * on_grid(c)
+            u[:, k] = i.scale * v
+            bound[i.name] = " x ".join(chans)
+    y = np.empty((n, len(model.outputs)))
+    for k, o in enumerate(model.outputs):
+        (c,) = want[f"output {o.name}"]
+        y[:, k] = on_grid(c) / o.scale
+        bound[o.name] = c
+    quantities: dict[str, np.ndarray] = {}
+    if "q" in flight_roles:
+        quantities["dynamic_pressure_pa"] = on_grid(want["schedule q"][0])  # canonical Pa
+    if "nz" in flight_roles:
+        quantities["nz_g"] = on_grid(want["schedule nz"][0])
+    if "mach" in flight_roles:
+        mach = on_grid(want["schedule mach"][0])
+        quantities["mach"] = mach
+        quantities["prandtl_glauert"] = 1.0 / np.sqrt(1.0 - np.clip(mach, 0.0, 0.99) ** 2)
+    if "altitude" in flight_roles:
+        alt_m = on_grid(want["schedule altitude"][0]) * atm.FT_TO_M  # canonical ft
+        temp_k, _, rho = atm.isa(alt_m)
+        quantities["density_kgpm3"] = np.asarray(rho, float)
+        if "mach" in flight_roles:
+            quantities["true_airspeed_mps"] = quantities["mach"] * atm.speed_of_sound_mps(temp_k)
+    return ModelDrive(t, u, y, model.schedule_values(quantities), bound)
+
+
+def check_stable(model: LinearModel, schedule: Mapping[str, np.ndarray],
+                 max_points: int = 50) -> None:
+    """Raise :class:`ValidationError` if the model has an eigenvalue in the right half
+    plane at a flight condition of ``schedule`` (up to ``max_points`` distinct ones, spread
+    over the recording): an unstable model cannot be compared with a flight, and the message
+    names the condition and the eigenvalue."""
+    names = [v.name for v in model.schedule]
+    if not names:
+        points = [{}]
+    else:
+        P = np.column_stack([np.broadcast_to(np.asarray(schedule[k], float), (1,))
+                             if np.ndim(schedule[k]) == 0 else np.asarray(schedule[k], float)
+                             for k in names])
+        uniq = np.unique(P, axis=0)
+        pick = uniq[np.linspace(0, len(uniq) - 1, min(max_points, len(uniq))).astype(int)]
+        points = [dict(zip(names, row)) for row in pick]
+    for p in points:
+        A = model.matrices(p)[0]
+        ev = np.linalg.eigvals(A)
+        worst = ev[np.argmax(ev.real)]
+        if worst.real > 0:
+            raise ValidationError(
+                f"model {model.name!r} ({model.source}) is unstable at "
+                f"{ {k: round(float(v), 6) for k, v in p.items()} }: eigenvalue "
+                f"{worst.real:.4g}{worst.imag:+.4g}j (growth {worst.real:.3g} 1/s); check the "
+                "signs of its stiffness and damping terms")

@@ -1,0 +1,122 @@
+"""Binding a linear model file to a recording (telemetry_tools.explain.drive_from_blocks)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from telemetry_tools.atmosphere import isa, speed_of_sound_mps
+from telemetry_tools.errors import UnknownChannelError, ValidationError
+from telemetry_tools.explain import check_stable, drive_from_blocks, parse_model, simulate_linear
+
+from test_explain_model import _example_doc
+
+
+@pytest.fixture(scope="module")
+def rec():
+    from testgen import draw_spec, generate
+
+    # names of another simulator: HM_ELEV_L, ELEV_POS, FCS_EXC_CMD, qbar_Pa, NZ_CG, MACH_NO
+    return generate(draw_spec(7, band_rms_g=0.2))
+
+
+def _model(**outputs):
+    doc = _example_doc()
+    doc["outputs"][0]["channel"] = outputs.get("hinge", "HM_ELEV_L")
+    doc["outputs"][1]["channel"] = outputs.get("position", "ELEV_POS")
+    doc["schedule"]["u_tas"] = {"mach": 1}  # airspeed through the ISA: its own test
+    return doc
+
+
+def _series(rec, name):
+    g = [b for b in rec.blocks if name in b.channels]
+    return (np.concatenate([b.times_ns() for b in g]),
+            np.concatenate([np.asarray(b.column(name), float) for b in g]))
+
+
+def test_inputs_are_found_by_role_held_and_multiplied_in_the_model_s_units(rec):
+    m = parse_model(_model(), "m.toml")
+    d = drive_from_blocks(m, rec.blocks, rec.registry)
+    assert d.bound["delta_cmd"] == "FCS_EXC_CMD" and d.bound["hm_qnz"] == "qbar_Pa x NZ_CG"
+    assert np.all(np.diff(d.t_ns) == 500_000)  # the fastest channel's 2 kHz
+    t_q, q = _series(rec, "qbar_Pa")
+    t_n, nz = _series(rec, "NZ_CG")
+    t_c, cmd = _series(rec, "FCS_EXC_CMD")
+    # sample and hold: at each grid time, the latest sample at or before it
+    for k in (0, 1, 39, 40, 41, 12_345, len(d.t_ns) - 1):
+        t = d.t_ns[k]
+        qk = q[np.flatnonzero(t_q <= t)[-1]]
+        nk = nz[np.flatnonzero(t_n <= t)[-1]]
+        ck = cmd[np.flatnonzero(t_c <= t)[-1]]
+        assert d.u[k, 2] == pytest.approx(0.001 * qk * nk, rel=1e-12)
+        assert d.u[k, 1] == pytest.approx(-0.002 * qk, rel=1e-12)
+        assert d.u[k, 0] == pytest.approx(math.radians(ck), rel=1e-6)
+        assert d.schedule["q"][k] == qk
+    assert np.all(d.u[:, 3] == 0)  # the gust is not measured
+    # the position channel in deg, the model's output in rad
+    t_p, pos = _series(rec, "ELEV_POS")
+    i = np.searchsorted(t_p, d.t_ns[100])
+    assert d.measured[100, 1] == pytest.approx(math.radians(pos[i]), rel=1e-6)
+
+
+def test_airspeed_and_density_come_from_mach_and_pressure_altitude_through_the_isa(rec):
+    doc = _model()
+    doc["schedule"]["u_tas"] = {"true_airspeed_mps": 1}
+    doc["schedule"]["rho_u"] = {"density_kgpm3": 1, "true_airspeed_mps": 1}
+    d = drive_from_blocks(parse_model(doc, "m.toml"), rec.blocks, rec.registry)
+    t_m, mach = _series(rec, "MACH_NO")
+    t_h, alt_ft = _series(rec, "ALT_PRESS")
+    k = 5000
+    m_k = mach[np.flatnonzero(t_m <= d.t_ns[k])[-1]]
+    h_k = alt_ft[np.flatnonzero(t_h <= d.t_ns[k])[-1]] * 0.3048
+    temp, _, rho = isa(h_k)
+    assert d.schedule["u_tas"][k] == pytest.approx(m_k * speed_of_sound_mps(temp), rel=1e-12)
+    assert d.schedule["rho_u"][k] == pytest.approx(rho * m_k * speed_of_sound_mps(temp),
+                                                   rel=1e-12)
+    # ISA at 11 km against the published table (ICAO Doc 7488: 216.65 K, 22 632 Pa)
+    t11, p11, rho11 = isa(11_000.0)
+    assert (t11, round(p11), round(rho11, 4)) == (pytest.approx(216.65), 22632, 0.3639)
+
+
+def test_every_channel_or_role_the_recording_lacks_is_named_in_one_error(rec):
+    doc = _model(hinge="STRAIN_GAUGE_7")
+    doc["inputs"][0]["channels"] = ["role:excitation", "AOA_VANE"]
+    with pytest.raises(UnknownChannelError) as e:
+        drive_from_blocks(parse_model(doc, "m.toml"), rec.blocks, rec.registry)
+    msg = str(e.value)
+    assert "STRAIN_GAUGE_7" in msg and "AOA_VANE" in msg and "HM_ELEV_L" in msg
+    assert isinstance(e.value, KeyError)
+    # a role that no channel plays
+    from telemetry_tools.channels import ChannelRegistry
+
+    doc = _model()
+    doc["inputs"][0]["channels"] = ["role:cas", "role:excitation"]
+    without_cas = ChannelRegistry([s for s in rec.registry if s.name != "KCAS"])
+    with pytest.raises(UnknownChannelError, match=r"role:cas \(no channel plays role 'cas'\)"):
+        drive_from_blocks(parse_model(doc, "m.toml"), rec.blocks, without_cas)
+
+
+def test_an_unstable_model_is_refused_naming_the_condition_and_eigenvalue(rec):
+    m = parse_model(_model(), "m.toml")
+    d = drive_from_blocks(m, rec.blocks, rec.registry)
+    check_stable(m, d.schedule)  # the example is stable where this recording flew
+    doc = _model()
+    # aerodynamic damping of the wrong sign
+    doc["matrices"]["A"]["terms"]["rho_u"] = [[+0.05, 0.0], [0.0, 0.0]]
+    bad = parse_model(doc, "bad.toml")
+    with pytest.raises(ValidationError, match=r"unstable at .*eigenvalue .* check the signs"):
+        check_stable(bad, drive_from_blocks(bad, rec.blocks, rec.registry).schedule)
+
+
+def test_the_bound_model_flies_on_the_recording_s_grid(rec):
+    """End to end: bound, checked and flown; the simulated gauge follows K (alpha - delta)
+    of the simulated states and the recorded command (a consistency check of the binding,
+    not of the physics)."""
+    m = parse_model(_model(), "m.toml")
+    d = drive_from_blocks(m, rec.blocks, rec.registry)
+    sl = slice(0, 20_000)
+    r = simulate_linear(m, d.t_ns[sl], d.u[sl], {k: v[sl] for k, v in d.schedule.items()})
+    np.testing.assert_allclose(r.y[:, 0], 8000.0 * (r.x[:, 1] - d.u[sl, 0]), atol=1e-9)
+    assert np.all(np.isfinite(r.y))
