@@ -604,6 +604,23 @@ def _qualify(periods, peaks, ptol, tol, band_lo, band_hi, growth_factor, allow_d
 
 
 @njit(cache=True)
+def _qualify_last(n_use, tr, cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_head, periods, peaks, ptol,
+                  tol, band_lo, band_hi, growth_factor, div, k_sigma, abs_limit, min_amp,
+                  env_cv, sos, fs, n_coh):
+    """:func:`_qualify` of track ``tr``'s last ``n_use`` cycles (``periods`` and ``peaks``
+    are the caller's scratch), and the ring index of the oldest of them."""
+    K = cyc_t0.shape[1]
+    for k in range(n_use):
+        q = (cyc_head[tr] - n_use + k) % K
+        periods[k] = (cyc_t1[tr, q] - cyc_t0[tr, q]) / 1e9
+        peaks[k] = cyc_peak[tr, q]
+    q0 = (cyc_head[tr] - n_use) % K  # oldest cycle used
+    return _qualify(periods[:n_use], peaks[:n_use], ptol, tol, band_lo[tr], band_hi[tr],
+                    growth_factor, div, cyc_bg[tr, q0], k_sigma, abs_limit, min_amp, env_cv,
+                    sos, tr, fs, n_coh), q0
+
+
+@njit(cache=True)
 def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi, par, exc, ring_ns,
               zi, seg_sum, seg_n, bg_ring, bg_head, bg_cur, has_prev, prev_t, prev_y, prev_bg, has_up, last_up, peak, bg_at_up,
               cyc_t0, cyc_t1, cyc_peak, cyc_bg, cyc_n, cyc_head,
@@ -887,15 +904,11 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                                  (n_req, period_tol, False)):
                             if cyc_n[tr] < n_use:
                                 continue
-                            for k in range(n_use):
-                                q = (cyc_head[tr] - n_use + k) % K
-                                periods[k] = (cyc_t1[tr, q] - cyc_t0[tr, q]) / 1e9
-                                peaks[k] = cyc_peak[tr, q]
-                            q0 = (cyc_head[tr] - n_use) % K  # oldest cycle used
-                            res = _qualify(periods[:n_use], peaks[:n_use], ptol, tol,
-                                           band_lo[tr], band_hi[tr], growth_factor,
-                                           div, cyc_bg[tr, q0], k_sigma, abs_limit,
-                                           min_amp, env_cv, sos, tr, fs, n_coh)
+                            res, q0 = _qualify_last(n_use, tr, cyc_t0, cyc_t1, cyc_peak,
+                                                    cyc_bg, cyc_head, periods, peaks, ptol,
+                                                    tol, band_lo, band_hi, growth_factor,
+                                                    div, k_sigma, abs_limit, min_amp,
+                                                    env_cv, sos, fs, n_coh)
                             if res[0] and own_coh[tr] and _harmonic(
                                     tr, res[1], res[2], n_use, col, cyc_t0, cyc_t1, cyc_peak,
                                     cyc_n, cyc_head, period_tol, sos, fs, in_lco, lco_f):
@@ -917,16 +930,11 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                     # the coherence of a 1 % mode's random response
                                     if cyc_n[tr] < n_long:
                                         continue
-                                    for k in range(n_long):
-                                        q = (cyc_head[tr] - n_long + k) % K
-                                        periods[k] = (cyc_t1[tr, q] - cyc_t0[tr, q]) / 1e9
-                                        peaks[k] = cyc_peak[tr, q]
-                                    q0 = (cyc_head[tr] - n_long) % K
-                                    res = _qualify(periods[:n_long], peaks[:n_long], ptol,
-                                                   tol, band_lo[tr], band_hi[tr],
-                                                   growth_factor, True, cyc_bg[tr, q0],
-                                                   k_sigma, abs_limit, min_amp, env_cv, sos,
-                                                   tr, fs, n_coh)
+                                    res, q0 = _qualify_last(
+                                        n_long, tr, cyc_t0, cyc_t1, cyc_peak, cyc_bg,
+                                        cyc_head, periods, peaks, ptol, tol, band_lo,
+                                        band_hi, growth_factor, True, k_sigma, abs_limit,
+                                        min_amp, env_cv, sos, fs, n_coh)
                                     if not (res[0] and res[6]):
                                         continue
                             if res[0] and not _excited(exc, ring_ns, cyc_t0[tr, q0], tc):
