@@ -1,7 +1,7 @@
 """Detection benchmark: labelled synthetic flights through the detector pipeline.
 
     python benchmarks/bench_detection.py [--hours 10] [--quick] [--family both]
-        [--amplitude-rules] [--ind-seed-base N]
+        [--amplitude-rules] [--ind-seed-base N] [--lco KEY=VALUE ...]
 
 1. **LCO-free set** (false alarms): scenario (a) - wind-up turns through zero hinge moment
    with log sweeps and raps, mass-balanced surface - flown again and again with new seeds
@@ -44,6 +44,7 @@ delay <= 1.5 s at 5-15 Hz. Issue 11: the same on the independent family.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from dataclasses import replace
@@ -556,10 +557,19 @@ def main(argv=None) -> None:
                     help="hours of part 6 (modal on the independent family; default --hours)")
     ap.add_argument("--crossings", type=int, default=40,
                     help="recordings of part 5 (slow zero crossings), each way; 0: skip")
+    ap.add_argument("--lco", action="append", default=[], metavar="KEY=VALUE",
+                    help="an LCO detector setting (an operating point: --lco coherence_times=8); "
+                         "repeatable")
     args = ap.parse_args(argv)
+    extra = {}
+    for item in args.lco:
+        key, sep, value = item.partition("=")
+        if not sep or key not in LcoConfig.__dataclass_fields__:
+            ap.error(f"--lco {item!r}: expected KEY=VALUE with KEY a field of LcoConfig")
+        extra[key] = json.loads(value)
     lco = LcoConfig(relaxed_cycles=args.relaxed_cycles,
                     **(dict(bank_per_octave=0, coherence_times=0.0) if args.amplitude_rules
-                       else {}))
+                       else {}), **extra)
     t_all = time.perf_counter()
     if args.only_modal:
         print_independent_modal(args)
