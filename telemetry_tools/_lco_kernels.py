@@ -250,9 +250,10 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
                    lp_skip, lp_head, lp_n, lp_delay, floor_ratio, own_informs):
     """1 if an oscillation at ``f`` of peak ``amp`` (band output) on bank track ``tr``
     is a line standing alone (docs/detectors.md), 0 if it is not, -1 if the other bands
-    cannot say (fewer than two usable) or its own background is not ready, -2 if its band
-    and the others judged sat at the sensor's noise floor (a ground run, calm air: no
-    background says how the turbulence drives them). A line standing alone: its band above ``excess_min`` times its
+    cannot say (fewer than two usable) or its own background is not ready, -2 if the
+    bands that could say sat at the sensor's noise floor (a ground run, calm air: no
+    background says how the turbulence drives them; see ``own_informs``). A line standing
+    alone: its band above ``excess_min`` times its
     own background level (the rms envelope of its random response) times the common rise
     of the channel's other bands, none of which has risen more than ``regime_max``.
 
@@ -304,7 +305,7 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
         if dens[k] >= f2 * floor:
             informed += 1
     if not ((own_informs and own_informed) or informed >= 2):
-        return -2  # every band judged sat at the sensor's floor: nothing to judge against
+        return -2  # the bands that could say sat at the sensor's floor
     if m < 2:
         return -1
     # every other band within the regime; the line's excess against their common rise
