@@ -61,6 +61,21 @@ def test_inputs_are_found_by_role_held_and_multiplied_in_the_model_s_units(rec):
     assert d.measured[100, 1] == pytest.approx(math.radians(pos[i]), rel=1e-6)
 
 
+def test_a_constant_input_is_held_at_its_value(rec):
+    doc = _model()
+    doc["inputs"].append({"name": "preload", "unit": "N·m", "value": 35.0})
+    for row in doc["matrices"]["B"]["const"]:
+        row.append(0.0)
+    doc["matrices"]["B"]["terms"]["q"][0].append(0.0)
+    doc["matrices"]["B"]["terms"]["q"][1].append(0.0)
+    for row in doc["matrices"]["D"]["const"]:
+        row.append(1.0)
+    for key in ("displacement_input", "rate_input"):
+        doc["joints"][0][key].append(0.0)
+    d = drive_from_blocks(parse_model(doc, "m.toml"), rec.blocks, rec.registry)
+    assert np.all(d.u[:, 4] == 35.0) and d.bound["preload"] == "constant 35"
+
+
 def test_airspeed_and_density_come_from_mach_and_pressure_altitude_through_the_isa(rec):
     doc = _model()
     doc["schedule"]["u_tas"] = {"true_airspeed_mps": 1}

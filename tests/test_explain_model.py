@@ -153,7 +153,8 @@ def test_a_table_is_held_from_each_listed_value_to_the_next():
     (lambda d: d["matrices"]["A"].update(terms={"mach2": [[0.0, 0.0], [0.0, 0.0]]}),
      "[matrices.A].terms.mach2 names no schedule variable"),
     (lambda d: d["noise"][0].update(input="delta_cmd"),
-     "is bound to channels ('role:excitation',)"),
+     "is bound to channels ('role:excitation',) or a value"),
+    (lambda d: d["inputs"][0].update(value=1.0), "has both channels"),
     (lambda d: d["noise"][0].update(input="turbulence"),
      "input 'turbulence' is not an input"),
     (lambda d: d["joints"][0].update(output_feedback={"strain": 1.0}),
@@ -234,3 +235,29 @@ def test_a_descriptor_model_flies_as_its_explicit_form():
     np.testing.assert_array_equal(back.E.terms[0][1], desc.E.terms[0][1])
     with pytest.raises(ValidationError, match="singular"):
         desc.matrices({**p, "rho": -2.5})
+
+
+def test_an_output_of_the_state_derivative_reads_the_acceleration():
+    """An accelerometer measures x'': ``[matrices.G]`` (y += G x') on the command step of
+    the analytic test gives alpha'' = final w^2 / wd exp(-zeta w t) (wd cos - zeta w sin)."""
+    doc = _example_doc()
+    doc["outputs"].append({"name": "alpha_ddot", "unit": "rad/s^2", "channel": "AZ"})
+    for k in ("C", "D"):
+        doc["matrices"][k]["const"].append([0.0] * len(doc["matrices"][k]["const"][0]))
+    doc["matrices"]["G"] = {"const": [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]]}
+    m = parse_model(doc, "acc.toml")
+    q, rho_u, fs = 12_000.0, 180.0, 2000.0
+    t_ns = np.round(np.arange(2000) * 1e9 / fs).astype(np.int64)
+    u = np.zeros((t_ns.size, 4))
+    u[:, 0] = 0.01
+    r = simulate_linear(m, t_ns, u, {"q": q, "rho_u": rho_u, "u_tas": 200.0}, x0=np.zeros(2))
+    k_eff, c_eff = 16000.0 + 0.02 * q, 4.0 + 0.008 * rho_u
+    w = math.sqrt(k_eff)
+    zeta = c_eff / (2 * w)
+    wd = w * math.sqrt(1 - zeta ** 2)
+    t = t_ns / 1e9
+    final = 16000.0 * 0.01 / k_eff
+    exact = final * w ** 2 / wd * np.exp(-zeta * w * t) * (wd * np.cos(wd * t)
+                                                           - zeta * w * np.sin(wd * t))
+    np.testing.assert_allclose(r.y[:, 2], exact, rtol=0, atol=1e-9 * np.abs(exact).max())
+    assert model_document(parse_model(model_document(m), "again")) == model_document(m)

@@ -31,7 +31,8 @@ _ROLE_OF = {"dynamic_pressure_pa": "q", "mach": "mach", "nz_g": "nz"}
 @dataclass(frozen=True)
 class ModelDrive:
     """A recording on a model's terms, on the uniform grid ``t_ns``: inputs ``u`` (samples
-    x inputs, model units; unmeasured inputs are 0 here, their spectrum is the model's),
+    x inputs, model units; constants at their value; unmeasured inputs are 0 here, their
+    spectrum is the model's),
     ``measured`` (samples x outputs: each output's channel over its scale, model units),
     the schedule variables, and which channel played each of the model's names."""
 
@@ -135,7 +136,10 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
     u = np.zeros((n, len(model.inputs)))
     for k, i in enumerate(model.inputs):
         chans = want[f"input {i.name}"]
-        if chans:
+        if i.value is not None:
+            u[:, k] = i.value
+            bound[i.name] = f"constant {i.value:g}"
+        elif chans:
             v = np.ones(n)
             for c in chans:
                 v = v * on_grid(c)

@@ -97,13 +97,19 @@ class ScheduledMatrix:
 @dataclass(frozen=True)
 class ModelInput:
     """A model input driven by the recording: the product of one or two channels (by name
-    or by role) times ``scale`` (from the channels' units to the model's ``unit``), or, when
-    ``channels`` is empty, an unmeasured input (process noise)."""
+    or by role) times ``scale`` (from the channels' units to the model's ``unit``); a known
+    constant ``value`` (a preload, the 1 of an affine offset); or, with neither, an
+    unmeasured input (process noise)."""
 
     name: str
     unit: str
     channels: tuple[str, ...] = ()
     scale: float = 1.0
+    value: float | None = None
+
+    @property
+    def measured(self) -> bool:
+        return bool(self.channels) or self.value is not None
 
 
 @dataclass(frozen=True)
@@ -183,6 +189,7 @@ class LinearModel:
     source: str = "<model>"
     meta: Mapping[str, object] = field(default_factory=dict)
     E: ScheduledMatrix | None = None  # descriptor: E x' = A x + B u (None: identity)
+    G: ScheduledMatrix | None = None  # outputs of the derivative: y += G x' (accelerometers)
 
     @property
     def n_states(self) -> int:
@@ -200,7 +207,8 @@ class LinearModel:
 
     def matrices(self, p: Mapping[str, float]) -> tuple[np.ndarray, ...]:
         """(A, B, C, D) of x' = A x + B u, y = C x + D u at schedule values ``p`` (a
-        descriptor model's E taken out: E^-1 A, E^-1 B)."""
+        descriptor model's E taken out: E^-1 A, E^-1 B; outputs of the derivative G x'
+        folded into C and D)."""
         A, B = self.A.at(p), self.B.at(p)
         if self.E is not None:
             E = self.E.at(p)
@@ -209,7 +217,11 @@ class LinearModel:
             except np.linalg.LinAlgError:
                 raise ValidationError(f"{self.source}: [matrices.E] is singular at {dict(p)}; "
                                       "a descriptor model needs an invertible E") from None
-        return A, B, self.C.at(p), self.D.at(p)
+        C, D = self.C.at(p), self.D.at(p)
+        if self.G is not None:
+            G = self.G.at(p)
+            C, D = C + G @ A, D + G @ B
+        return A, B, C, D
 
 
 # -- reading ----------------------------------------------------------------------------------
@@ -217,7 +229,7 @@ class LinearModel:
 _TOP = {"model", "states", "schedule", "inputs", "outputs", "matrices", "noise", "joints"}
 _MODEL = {"name", "format_version", "description"}
 _STATES = {"names", "units"}
-_INPUT = {"name", "unit", "channels", "scale"}
+_INPUT = {"name", "unit", "channels", "scale", "value"}
 _OUTPUT = {"name", "unit", "channel", "scale", "noise_rms"}
 _NOISE = {"input", "spectrum", "sigma", "length_m", "airspeed"}
 _JOINT = {"name", "displacement", "rate", "feedback", "output_feedback", "stiffness",
@@ -331,7 +343,12 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
         if len(ch) > 2:
             raise ConfigError(f"{f}: input {i['name']!r} names {len(ch)} channels; an input "
                               "is one channel or the product of two")
-        inputs.append(ModelInput(str(i["name"]), str(i["unit"]), ch, float(i.get("scale", 1.0))))
+        value = i.get("value")
+        if value is not None and ch:
+            raise ConfigError(f"{f}: input {i['name']!r} has both channels {list(ch)} and a "
+                              f"constant value {value}; give one")
+        inputs.append(ModelInput(str(i["name"]), str(i["unit"]), ch, float(i.get("scale", 1.0)),
+                                 None if value is None else float(value)))
     _unique(f, "input", [i.name for i in inputs])
     outputs = []
     for k, o in enumerate(doc["outputs"]):
@@ -347,9 +364,10 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
         raise ConfigError(f"{f}: the model has no [[outputs]]: nothing to compare with the "
                           "recording")
 
-    mats = _keys(f, "[matrices]", doc["matrices"], {"E", "A", "B", "C", "D"},
+    mats = _keys(f, "[matrices]", doc["matrices"], {"E", "A", "B", "C", "D", "G"},
                  {"A", "B", "C"})
     E = _matrix(f, "E", mats, (n, n), variables) if "E" in mats else None
+    G = _matrix(f, "G", mats, (p, n), variables) if "G" in mats else None
     A = _matrix(f, "A", mats, (n, n), variables)
     B = _matrix(f, "B", mats, (n, m), variables)
     C = _matrix(f, "C", mats, (p, n), variables)
@@ -370,10 +388,10 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
                                           or w.get("airspeed") not in variables):
             raise ConfigError(f"{f}: [[noise]] {w['input']!r}: a Dryden spectrum needs "
                               "length_m and airspeed (a schedule variable of true airspeed)")
-        if inputs[names_in.index(w["input"])].channels:
+        if inputs[names_in.index(w["input"])].measured:
             raise ConfigError(f"{f}: [[noise]] {w['input']!r} is bound to channels "
-                              f"{inputs[names_in.index(w['input'])].channels}; process noise "
-                              "is an unmeasured input (no channels)")
+                              f"{inputs[names_in.index(w['input'])].channels} or a value; "
+                              "process noise is an unmeasured input (neither)")
         noise.append(ProcessNoise(w["input"], w["spectrum"], float(w["sigma"]),
                                   w.get("length_m"), w.get("airspeed")))
 
@@ -401,7 +419,7 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
     _unique(f, "joint", [j.name for j in joints])
     model = LinearModel(str(head["name"]), states, units, tuple(inputs), tuple(outputs),
                         tuple(schedule), A, B, C, D, tuple(noise), tuple(joints), f,
-                        MappingProxyType({"description": head.get("description", "")}), E)
+                        MappingProxyType({"description": head.get("description", "")}), E, G)
     return model
 
 
@@ -423,13 +441,15 @@ def model_document(model: LinearModel) -> dict:
         "states": {"names": list(model.states), "units": list(model.state_units)},
         "schedule": {v.name: dict(v.powers) for v in model.schedule},
         "inputs": [{"name": i.name, "unit": i.unit, "channels": list(i.channels),
-                    "scale": i.scale} for i in model.inputs],
+                    "scale": i.scale, **({} if i.value is None else {"value": i.value})}
+                   for i in model.inputs],
         "outputs": [{"name": o.name, "unit": o.unit, "channel": o.channel, "scale": o.scale,
                      "noise_rms": o.noise_rms} for o in model.outputs],
         "matrices": {k: _matrix_doc(getattr(model, k)) for k in ("A", "B", "C", "D")},
     }
-    if model.E is not None:
-        doc["matrices"]["E"] = _matrix_doc(model.E)
+    for k in ("E", "G"):
+        if getattr(model, k) is not None:
+            doc["matrices"][k] = _matrix_doc(getattr(model, k))
     if model.noise:
         doc["noise"] = [{k: v for k, v in (("input", w.input), ("spectrum", w.spectrum),
                                             ("sigma", w.sigma), ("length_m", w.length_m),
