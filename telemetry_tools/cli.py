@@ -194,6 +194,17 @@ def _cmd_detect(args) -> int:
     return 0
 
 
+def _cmd_model_check(args) -> int:
+    from .explain import check_binding, load_model
+    from .sources import RecordingSource
+
+    model = load_model(args.model)
+    src = RecordingSource(args.recording)
+    report = check_binding(model, src, src.registry)
+    print(json.dumps(report.to_dict(), indent=1) if args.json else report)
+    return 0
+
+
 def _cmd_rerun(args) -> int:
     import os
     from pathlib import Path
@@ -405,6 +416,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", metavar="DETECT.toml", help="detector configuration "
                    "(docs/detectors.md)")
     s.set_defaults(func=_cmd_detect)
+
+    s = sub.add_parser("model", help="linear model files (docs/model_format.md)")
+    msub = s.add_subparsers(dest="model_command", metavar="ACTION", required=True)
+    m = msub.add_parser("check", help="bind a model file to a recording: which channel "
+                        "drives each input and output, the flight conditions met, and that "
+                        "the model is stable there (or one error naming all that is missing)")
+    m.add_argument("model", help="model file (TOML)")
+    m.add_argument("recording", help="MCAP recording")
+    m.add_argument("--json", action="store_true", help="the report as JSON")
+    m.set_defaults(func=_cmd_model_check)
 
     s = sub.add_parser("rerun", help="write the Rerun log view of a recording (.rrd): every "
                        "channel, events, modal estimates, the zero band")

@@ -135,3 +135,30 @@ def test_the_bound_model_flies_on_the_recording_s_grid(rec):
     r = simulate_linear(m, d.t_ns[sl], d.u[sl], {k: v[sl] for k, v in d.schedule.items()})
     np.testing.assert_allclose(r.y[:, 0], 8000.0 * (r.x[:, 1] - d.u[sl, 0]), atol=1e-9)
     assert np.all(np.isfinite(r.y))
+
+
+def test_lco_model_check_reports_the_binding_or_one_error_naming_what_is_missing(rec, tmp_path,
+                                                                                 capsys):
+    """The command line, end to end through an MCAP file: the binding report (JSON), and
+    exit status 2 with every missing channel named when the model asks for more."""
+    import json
+
+    import tomli_w
+
+    from telemetry_tools.cli import main
+    from telemetry_tools.mcap_io import write_recording
+
+    path = tmp_path / "flight.mcap"
+    write_recording(path, [b for b in rec.blocks if b.t0_ns < 20e9], registry=rec.registry)
+    good = tmp_path / "good.toml"
+    good.write_text(tomli_w.dumps(_model()), encoding="utf-8")
+    assert main(["model", "check", str(good), str(path), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["bound"]["hm_qnz"] == "qbar_Pa x NZ_CG" and rep["unmeasured"] == ["gust"]
+    assert rep["rate_hz"] == pytest.approx(2000.0) and rep["schedule_range"]["q"][0] > 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tomli_w.dumps(_model(hinge="HM_RUDDER", position="RUD_POS")),
+                   encoding="utf-8")
+    assert main(["model", "check", str(bad), str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "lco model: error:" in err and "HM_RUDDER" in err and "RUD_POS" in err

@@ -8,7 +8,7 @@ grid, bound to a recording's channels by name or by role. It knows no recording 
 and no UI.
 """
 
-from ._drive import ModelDrive, check_stable, drive_from_blocks
+from ._drive import BindingReport, ModelDrive, check_binding, check_stable, drive_from_blocks
 from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
 from ._model import (
     FORMAT_VERSION,
@@ -27,6 +27,7 @@ from ._model import (
 )
 
 __all__ = [
+    "BindingReport",
     "FORMAT_VERSION",
     "SCHEDULE_QUANTITIES",
     "Joint",
@@ -38,6 +39,7 @@ __all__ = [
     "ProcessNoise",
     "ScheduledMatrix",
     "ScheduleVariable",
+    "check_binding",
     "check_stable",
     "drive_from_blocks",
     "load_model",

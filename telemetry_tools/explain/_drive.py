@@ -22,7 +22,7 @@ from ..errors import UnknownChannelError, ValidationError
 from ..units import factor_to_canonical
 from ._model import LinearModel
 
-__all__ = ["ModelDrive", "drive_from_blocks", "check_stable"]
+__all__ = ["ModelDrive", "BindingReport", "drive_from_blocks", "check_stable", "check_binding"]
 
 #: flight quantity -> (role, canonical unit of the role's quantity -> quantity's unit)
 _ROLE_OF = {"dynamic_pressure_pa": "q", "mach": "mach", "nz_g": "nz"}
@@ -194,3 +194,44 @@ def check_stable(model: LinearModel, schedule: Mapping[str, np.ndarray],
                 f"{ {k: round(float(v), 6) for k, v in p.items()} }: eigenvalue "
                 f"{worst.real:.4g}{worst.imag:+.4g}j (growth {worst.real:.3g} 1/s); check the "
                 "signs of its stiffness and damping terms")
+
+
+@dataclass(frozen=True)
+class BindingReport:
+    """What a model found in a recording: the channel behind each input and output, the
+    grid it would be flown on, the range of each schedule variable, and the inputs left to
+    the model's noise spectra. The model was also found stable over that range."""
+
+    model: str
+    bound: Mapping[str, str]
+    rate_hz: float
+    n_samples: int
+    schedule_range: Mapping[str, tuple[float, float]]
+    unmeasured: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "bound": dict(self.bound), "rate_hz": self.rate_hz,
+                "n_samples": self.n_samples,
+                "schedule_range": {k: list(v) for k, v in self.schedule_range.items()},
+                "unmeasured": list(self.unmeasured)}
+
+    def __str__(self) -> str:
+        lines = [f"model {self.model!r}: {self.n_samples} samples at {self.rate_hz:g} Hz"]
+        lines += [f"  {name:<24} <- {ch}" for name, ch in self.bound.items()]
+        lines += [f"  {name:<24} unmeasured (its [[noise]] spectrum)" for name in self.unmeasured]
+        lines += [f"  schedule {k:<15} {lo:.6g} .. {hi:.6g}"
+                  for k, (lo, hi) in self.schedule_range.items()]
+        lines.append("  stable over that range")
+        return "\n".join(lines)
+
+
+def check_binding(model: LinearModel, blocks: Iterable[Block],
+                  registry: ChannelRegistry) -> BindingReport:
+    """Bind ``model`` to a recording and check it is stable where the recording flew
+    (:func:`drive_from_blocks`, :func:`check_stable`); the errors are theirs."""
+    d = drive_from_blocks(model, blocks, registry)
+    check_stable(model, d.schedule)
+    rate = 1e9 / float(np.mean(np.diff(d.t_ns))) if d.t_ns.size > 1 else float("nan")
+    ranges = {k: (float(np.min(v)), float(np.max(v))) for k, v in d.schedule.items()}
+    return BindingReport(model.name, dict(d.bound), rate, int(d.t_ns.size), ranges,
+                         tuple(i.name for i in model.inputs if not i.measured))
