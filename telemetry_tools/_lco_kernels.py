@@ -304,10 +304,10 @@ def _alone_verdict(tr, f, amp, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     for k in range(m):
         if dens[k] >= f2 * floor:
             informed += 1
-    if not ((own_informs and own_informed) or informed >= 2):
-        return -2  # the bands that could say sat at the sensor's floor
     if m < 2:
         return -1
+    if not ((own_informs and own_informed) or informed >= 2):
+        return -2  # the bands that could say sat at the sensor's floor
     # every other band within the regime; the line's excess against their common rise
     return 1 if rises[:m].max() <= regime_max and \
         excess > excess_min * max(np.median(rises[:m]), 1.0) else 0
@@ -326,8 +326,8 @@ def _grows_alone(tr, f, amp_g, run_s, col, band_idx, band_lo, band_hi, fcs, own_
     rises steadily out of each fade for a fraction of its coherence time, by 1.5 times or
     more; it seldom reaches twice its rms level.
 
-    Returns 1 (grown out), 0 (not), or 2 when the band and the others sat at the sensor's
-    noise floor until the run: then no background says what the random response is (a
+    Returns 1 (grown out), 0 (not), or 2 when fewer than two of the other bands stand above
+    the sensor's noise floor: then no background says what the random response is (a
     mode rising with the turbulence just after take-off grows at every cycle out of its
     first fade; independent seed 900212, 2.9 times over 8 cycles to 0.15 g, 2 s after a
     ground run), and the growth must outlast the coherence of a 1 % mode instead (the
@@ -925,7 +925,8 @@ def lco_block(x, bad, t, gap_ns, t_gap, n_fill, col, sos, zi0, band_lo, band_hi,
                                                      floor_ratio)
                                 if grown == 0:
                                     continue  # random response rising out of a fade
-                                n_long = int(math.ceil(coh_default))
+                                # (at most the ring: cyc_n never counts more)
+                                n_long = min(int(math.ceil(coh_default)), K)
                                 if grown == 2 and n_long > n_use:
                                     # out of the sensor's floor: the growth must outlast
                                     # the coherence of a 1 % mode's random response
