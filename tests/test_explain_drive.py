@@ -26,7 +26,6 @@ def _model(**outputs):
     doc = _example_doc()
     doc["outputs"][0]["channel"] = outputs.get("hinge", "HM_ELEV_L")
     doc["outputs"][1]["channel"] = outputs.get("position", "ELEV_POS")
-    doc["schedule"]["u_tas"] = {"mach": 1}  # airspeed through the ISA: its own test
     return doc
 
 
@@ -66,8 +65,8 @@ def test_a_constant_input_is_held_at_its_value(rec):
     doc["inputs"].append({"name": "preload", "unit": "N·m", "value": 35.0})
     for row in doc["matrices"]["B"]["const"]:
         row.append(0.0)
-    doc["matrices"]["B"]["terms"]["q"][0].append(0.0)
-    doc["matrices"]["B"]["terms"]["q"][1].append(0.0)
+    for row in doc["matrices"]["B"]["terms"]["rho_u"]:
+        row.append(0.0)
     for row in doc["matrices"]["D"]["const"]:
         row.append(1.0)
     for key in ("displacement_input", "rate_input"):
@@ -162,3 +161,33 @@ def test_lco_model_check_reports_the_binding_or_one_error_naming_what_is_missing
     assert main(["model", "check", str(bad), str(path)]) == 2
     err = capsys.readouterr().err
     assert "lco model: error:" in err and "HM_RUDDER" in err and "RUD_POS" in err
+
+
+def test_a_channel_in_another_unit_of_its_quantity_is_converted_and_an_invalid_one_refused(rec):
+    """The same recording with the gauge in kN·m binds to the same numbers; a gauge with
+    invalid (NaN) samples is refused naming the channel and the count."""
+    from dataclasses import replace
+
+    from telemetry_tools.blocks import Block
+    from telemetry_tools.channels import ChannelRegistry
+
+    m = parse_model(_model(), "m.toml")
+    base = drive_from_blocks(m, rec.blocks, rec.registry)
+    reg = ChannelRegistry([replace(s, unit="kN·m") if s.name == "HM_ELEV_L" else s
+                           for s in rec.registry])
+
+    def scaled(b, f):
+        if "HM_ELEV_L" not in b.channels:
+            return b
+        data = np.array(b.data, copy=True)
+        j = b.channels.index("HM_ELEV_L")
+        data[:, j] = f(data[:, j])
+        return Block(b.group, b.seq, b.t0_ns, b.rate_hz, b.channels, data)
+
+    knm = drive_from_blocks(m, [scaled(b, lambda x: x / 1000.0) for b in rec.blocks], reg)
+    np.testing.assert_allclose(knm.measured[:, 0], base.measured[:, 0], rtol=1e-6)
+    k = [i for i, b in enumerate(rec.blocks) if "HM_ELEV_L" in b.channels][10]
+    holed = [scaled(b, lambda x: np.where(np.arange(len(x)) == 3, np.nan, x))
+             if i == k else b for i, b in enumerate(rec.blocks)]
+    with pytest.raises(ValidationError, match=r"channel 'HM_ELEV_L' holds 1 invalid"):
+        drive_from_blocks(m, holed, rec.registry)

@@ -60,7 +60,7 @@ def test_affine_schedule_is_const_plus_each_variable_times_its_matrix():
     A = m.A.at(p)
     want = np.array([[-4.0 - 0.008 * 180.0, -16000.0 - 0.02 * 12_000.0], [1.0, 0.0]])
     np.testing.assert_allclose(A, want, rtol=0, atol=1e-12)
-    assert m.B.at(p)[0, 3] == pytest.approx(0.02 * 12_000.0)
+    assert m.B.at(p)[0, 3] == pytest.approx(0.01 * 180.0)  # the gust through rho U
     # the schedule variables from flight quantities: rho U is their product
     v = m.schedule_values({"dynamic_pressure_pa": np.array([1e4]),
                            "density_kgpm3": np.array([0.9]),
@@ -154,7 +154,13 @@ def test_a_table_is_held_from_each_listed_value_to_the_next():
      "[matrices.A].terms.mach2 names no schedule variable"),
     (lambda d: d["noise"][0].update(input="delta_cmd"),
      "is bound to channels ('role:excitation',) or a value"),
-    (lambda d: d["inputs"][0].update(value=1.0), "has both channels"),
+    (lambda d: d["inputs"][0].update(value=1.0), "has a constant value 1.0 and also channels"),
+    (lambda d: d["noise"].clear(), "inputs ['gust'] have no channels, no value and no [[noise]]"),
+    (lambda d: d["noise"].append(dict(d["noise"][0])), "[[noise]] 'gust' is described twice"),
+    (lambda d: d["noise"][0].update(airspeed="q"), "must name a schedule variable that is"),
+    (lambda d: d["noise"][0].update(sigma=-1.0), "sigma = -1.0 must be >= 0"),
+    (lambda d: d["noise"][0].update(spectrum="white"), "a white spectrum takes psd"),
+    (lambda d: d["states"].update(names="ab"), "[states].names must be an array of strings"),
     (lambda d: d["noise"][0].update(input="turbulence"),
      "input 'turbulence' is not an input"),
     (lambda d: d["joints"][0].update(output_feedback={"strain": 1.0}),
@@ -261,3 +267,32 @@ def test_an_output_of_the_state_derivative_reads_the_acceleration():
                                                            - zeta * w * np.sin(wd * t))
     np.testing.assert_allclose(r.y[:, 2], exact, rtol=0, atol=1e-9 * np.abs(exact).max())
     assert model_document(parse_model(model_document(m), "again")) == model_document(m)
+
+
+def test_a_table_entry_change_or_a_large_move_discretises_again_a_small_one_does_not():
+    """rel_tol is relative to the variable's largest magnitude over the flight (q passes
+    near zero on the ground), and crossing a table's breakpoint always discretises again."""
+    doc = _example_doc()
+    a0 = doc["matrices"]["A"]["const"]
+    doc["matrices"]["A"] = {"table_variable": "q", "table_at": [0.0, 10_000.0],
+                            "table": [a0, [[-5.0, -17000.0], [1.0, 0.0]]]}
+    m = parse_model(doc, "table.toml")
+    N = 400
+    t = np.arange(N, dtype=np.int64) * 1_000_000
+    q = np.r_[np.full(100, 1e-3), np.full(100, -1e-3), np.full(100, 9_990.0),
+              np.full(100, 10_010.0)]
+    r = simulate_linear(m, t, np.zeros((N, 4)), {"q": q, "rho_u": 150.0, "u_tas": 200.0},
+                        rel_tol=0.05)
+    # 1e-3 -> -1e-3 and 9 990 -> 10 010 are far inside 5 % of 10 010; the last crosses 10 000
+    assert list(r.rediscretised) == [0, 200, 300]
+
+
+def test_a_free_mode_is_not_unstable_but_a_growing_one_is():
+    from telemetry_tools.explain import check_stable
+
+    doc = _example_doc()
+    doc["matrices"]["A"] = {"const": [[-3.0, 3.0], [0.7, -0.7]]}  # eigenvalues -3.7 and 0
+    check_stable(parse_model(doc, "free.toml"), {"q": 1.0, "rho_u": 1.0, "u_tas": 1.0})
+    doc["matrices"]["A"] = {"const": [[-3.0, 3.0], [0.8, -0.7]]}
+    with pytest.raises(ValidationError, match="unstable"):
+        check_stable(parse_model(doc, "grow.toml"), {"q": 1.0, "rho_u": 1.0, "u_tas": 1.0})

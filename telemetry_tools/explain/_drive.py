@@ -120,14 +120,30 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
     if empty:
         raise ValidationError(f"channels {empty} are registered but the recording holds no "
                               f"sample of them; model {model.name!r} needs them")
-    if rate_hz is None:
-        rate_hz = max(registry.get(c).rate_hz for c in used)
+    for c, (_, x) in series.items():
+        bad = int(np.count_nonzero(~np.isfinite(x)))
+        if bad:
+            raise ValidationError(f"channel {c!r} holds {bad} invalid (not finite) samples; "
+                                  f"model {model.name!r} needs it whole: cut the stretch out "
+                                  "of the recording first")
     t0 = max(t[0] for t, _ in series.values())
     t1 = min(t[-1] for t, _ in series.values())
     if t1 <= t0:
         raise ValidationError(f"the channels {used} do not overlap in time")
-    n = int(np.floor((t1 - t0) * rate_hz / 1e9)) + 1
-    t = t0 + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+    if rate_hz is None:
+        # on the fastest channel's own samples: its values are then exact, not held
+        fastest = max(used, key=lambda c: registry.get(c).rate_hz)
+        rate_hz = registry.get(fastest).rate_hz
+        ts = series[fastest][0]
+        t = ts[(ts >= t0) & (ts <= t1)]
+        if t.size > 1 and np.ptp(np.diff(t)) > 1:
+            raise ValidationError(f"channel {fastest!r} has gaps between "
+                                  f"{t0 / 1e9:.3f} and {t1 / 1e9:.3f} s; a model is flown on "
+                                  "an unbroken grid: bind a stretch without them")
+    else:
+        n = int(np.floor((t1 - t0) * rate_hz / 1e9)) + 1
+        t = t0 + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+    n = t.size
 
     def on_grid(c: str) -> np.ndarray:
         spec = registry.get(c)
@@ -160,8 +176,12 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
         quantities["mach"] = mach
         quantities["prandtl_glauert"] = 1.0 / np.sqrt(1.0 - np.clip(mach, 0.0, 0.99) ** 2)
     if "altitude" in flight_roles:
-        alt_m = on_grid(want["schedule altitude"][0]) * atm.FT_TO_M  # canonical ft
-        temp_k, _, rho = atm.isa(alt_m)
+        c_alt = want["schedule altitude"][0]
+        alt_m = on_grid(c_alt) * atm.FT_TO_M  # canonical ft
+        try:
+            temp_k, _, rho = atm.isa(alt_m)
+        except ValueError as e:
+            raise ValidationError(f"channel {c_alt!r} (pressure altitude): {e}") from None
         quantities["density_kgpm3"] = np.asarray(rho, float)
         if "mach" in flight_roles:
             quantities["true_airspeed_mps"] = quantities["mach"] * atm.speed_of_sound_mps(temp_k)
@@ -188,7 +208,8 @@ def check_stable(model: LinearModel, schedule: Mapping[str, np.ndarray],
         A = model.matrices(p)[0]
         ev = np.linalg.eigvals(A)
         worst = ev[np.argmax(ev.real)]
-        if worst.real > 0:
+        # rounding leaves a free (rigid-body, integrator) mode at +-1e-16: not unstable
+        if worst.real > 1e-9 * max(1.0, float(np.abs(A).max())):
             raise ValidationError(
                 f"model {model.name!r} ({model.source}) is unstable at "
                 f"{ {k: round(float(v), 6) for k, v in p.items()} }: eigenvalue "

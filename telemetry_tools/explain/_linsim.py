@@ -70,7 +70,10 @@ def simulate_linear(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
 
     ``x0``: the initial state; by default the model at rest under the first inputs. The
     matrices are discretised at the first sample and again wherever a schedule variable has
-    moved by more than ``rel_tol`` (relative) from its value at the last discretisation.
+    moved by more than ``rel_tol`` times the largest magnitude it takes in this flight from
+    its value at the last discretisation (a variable passing through zero, Nz or q on the
+    ground, does not force a discretisation at every sample), and wherever a tabled
+    matrix's entry changes.
     """
     t_ns = np.asarray(t_ns, np.int64)
     u = np.asarray(u, float)
@@ -91,11 +94,25 @@ def simulate_linear(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
     x = np.empty((N, n))
     y = np.empty((N, len(model.outputs)))
     marks = []
+    if not np.all(np.isfinite(P)) or not np.all(np.isfinite(u)):
+        bad = [n for n, c in zip(names, P.T) if not np.all(np.isfinite(c))] + \
+            [i.name for i, c in zip(model.inputs, u.T) if not np.all(np.isfinite(c))]
+        raise ValidationError(f"model {model.name!r}: {bad} hold samples that are not finite "
+                              "(invalid samples must be cut out or filled first)")
+    tol = rel_tol * np.abs(P).max(axis=0) if names else np.zeros(0)
+    tabled = [m for m in (model.E, model.A, model.B, model.C, model.D, model.G)
+              if m is not None and m.table is not None]
+
+    def entries(p):
+        return tuple(m.index(p) for m in tabled)
+
     ref = None
     for k in range(N):
-        if ref is None or (names and np.any(np.abs(P[k] - ref)
-                                            > rel_tol * np.maximum(np.abs(ref), 1e-300))):
+        p_k = dict(zip(names, P[k]))
+        if ref is None or (names and np.any(np.abs(P[k] - ref) > tol)) \
+                or (tabled and entries(p_k) != ref_entries):
             ref = P[k].copy()
+            ref_entries = entries(p_k)
             A, B, C, D = model.matrices(dict(zip(names, ref)))
             Phi, Gam = zoh(A, B, dt)
             marks.append(k)

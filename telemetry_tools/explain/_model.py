@@ -51,7 +51,7 @@ SCHEDULE_QUANTITIES = MappingProxyType({
 })
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: identity, not value, equality
 class ScheduleVariable:
     """p = prod(quantity ** power) over the named flight quantities (``q`` is
     ``{dynamic_pressure_pa = 1}``, rho U is ``{density_kgpm3 = 1, true_airspeed_mps = 1}``)."""
@@ -66,7 +66,7 @@ class ScheduleVariable:
         return np.asarray(out, float)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: identity, not value, equality
 class ScheduledMatrix:
     """M = M0 + sum_i p_i M_i over the model's schedule variables p_i (affine), or, for a
     table, M at listed values of one variable, held from each listed value up to the next
@@ -82,12 +82,18 @@ class ScheduledMatrix:
     def shape(self) -> tuple[int, int]:
         return tuple(self.const.shape)
 
+    def index(self, p: Mapping[str, float]) -> int:
+        """The table entry in use at ``p`` (0 for an affine matrix)."""
+        if self.table is None:
+            return 0
+        v = float(p[self.table_variable])
+        return max(int(np.searchsorted(self.table_at, v, side="right")) - 1, 0)
+
     def at(self, p: Mapping[str, float]) -> np.ndarray:
         """The matrix at schedule values ``p`` (a mapping from variable name to value)."""
         if self.table is not None:
             v = float(p[self.table_variable])
-            k = int(np.searchsorted(self.table_at, v, side="right")) - 1
-            return self.table[max(k, 0)]
+            return self.table[self.index(p)].copy()
         out = self.const.copy()
         for name, m in self.terms:
             out += float(p[name]) * m
@@ -126,27 +132,29 @@ class ModelOutput:
 
 @dataclass(frozen=True)
 class ProcessNoise:
-    """The spectrum of an unmeasured input: white (two-sided density so that its rms over the
-    model's sample rate is ``sigma``), or Dryden with length scale ``length_m`` and rms
-    ``sigma`` at the airspeed of schedule variable ``airspeed`` (its break frequency moves
-    with airspeed)."""
+    """The spectrum of an unmeasured input (docs/model_format.md): white, of one-sided power
+    spectral density ``psd`` (unit^2/Hz); or the Dryden vertical gust (MIL-F-8785C), rms
+    ``sigma`` and length scale ``length_m``, whose time scale L / U follows the schedule
+    variable ``airspeed`` (true airspeed, m/s)."""
 
     input: str
     spectrum: str
-    sigma: float
+    sigma: float | None = None
     length_m: float | None = None
     airspeed: str | None = None
+    psd: float | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: identity, not value, equality
 class Joint:
     """A joint in linear-fractional form. Its relative displacement and rate are read from
     the states and inputs (``displacement @ x + displacement_input @ u``, ``rate @ x +
-    rate_input @ u``: a hinge between the surface and the command it follows); the moment it carries,
-    ``stiffness * displacement`` in the nominal model (already inside A and C), enters the
-    state derivative through ``feedback`` and each output that measures it through
-    ``output_feedback``. A mechanism (a gap, friction) replaces that moment by its own law:
-    x' += feedback * (m - m_nominal), y += output_feedback * (m - m_nominal)."""
+    rate_input @ u``: a hinge between the surface and the command it follows); the moment
+    it carries, ``stiffness * d + damping * d'`` in the nominal model (already inside the
+    matrices), enters ``E x'`` through ``feedback`` (a column like B's) and each output
+    that measures it through ``output_feedback``. A mechanism (a gap, friction) replaces
+    that moment by its own law m: E x' += feedback (m - m_nominal), y += output_feedback
+    (m - m_nominal) (and G x' sees the change of x')."""
 
     name: str
     displacement: np.ndarray  # (n,)
@@ -155,6 +163,7 @@ class Joint:
     output_feedback: np.ndarray  # (p,)
     stiffness: float
     displacement_input: np.ndarray | None = None  # (m,)
+    damping: float = 0.0  # the nominal moment is stiffness * d + damping * d'
     rate_input: np.ndarray | None = None  # (m,)
     displacement_unit: str = "rad"
     moment_unit: str = "N·m"
@@ -170,7 +179,7 @@ class Joint:
         return d, r
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: identity, not value, equality
 class LinearModel:
     """The analyst's linear model (``docs/model_format.md``)."""
 
@@ -231,9 +240,9 @@ _MODEL = {"name", "format_version", "description"}
 _STATES = {"names", "units"}
 _INPUT = {"name", "unit", "channels", "scale", "value"}
 _OUTPUT = {"name", "unit", "channel", "scale", "noise_rms"}
-_NOISE = {"input", "spectrum", "sigma", "length_m", "airspeed"}
+_NOISE = {"input", "spectrum", "sigma", "length_m", "airspeed", "psd"}
 _JOINT = {"name", "displacement", "rate", "feedback", "output_feedback", "stiffness",
-          "displacement_input", "rate_input", "displacement_unit", "moment_unit"}
+          "damping", "displacement_input", "rate_input", "displacement_unit", "moment_unit"}
 _MATRIX = {"const", "terms", "table_variable", "table_at", "table"}
 
 
@@ -312,7 +321,12 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
         raise ConfigError(f"{f}: [model].format_version = {version!r}; this toolkit reads "
                           f"version {FORMAT_VERSION}")
     st = _keys(f, "[states]", doc["states"], _STATES, {"names"})
-    states = tuple(str(s) for s in st["names"])
+    for key in ("names", "units"):
+        if key in st and (not isinstance(st[key], list)
+                          or not all(isinstance(x, str) for x in st[key])):
+            raise ConfigError(f"{f}: [states].{key} must be an array of strings, got "
+                              f"{st[key]!r}")
+    states = tuple(st["names"])
     _unique(f, "state", list(states))
     units = tuple(str(u) for u in st.get("units", ["1"] * len(states)))
     if len(units) != len(states):
@@ -344,9 +358,10 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
             raise ConfigError(f"{f}: input {i['name']!r} names {len(ch)} channels; an input "
                               "is one channel or the product of two")
         value = i.get("value")
-        if value is not None and ch:
-            raise ConfigError(f"{f}: input {i['name']!r} has both channels {list(ch)} and a "
-                              f"constant value {value}; give one")
+        if value is not None and (ch or "scale" in i):
+            raise ConfigError(f"{f}: input {i['name']!r} has a constant value {value} and "
+                              f"also {'channels ' + str(list(ch)) if ch else 'a scale'}; a "
+                              "constant is its value alone")
         inputs.append(ModelInput(str(i["name"]), str(i["unit"]), ch, float(i.get("scale", 1.0)),
                                  None if value is None else float(value)))
     _unique(f, "input", [i.name for i in inputs])
@@ -377,23 +392,45 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
     noise = []
     names_in = [i.name for i in inputs]
     for k, w in enumerate(doc.get("noise", [])):
-        w = _keys(f, f"[[noise]] #{k + 1}", w, _NOISE, {"input", "spectrum", "sigma"})
+        w = _keys(f, f"[[noise]] #{k + 1}", w, _NOISE, {"input", "spectrum"})
+        who = f"[[noise]] {w['input']!r}"
         if w["input"] not in names_in:
             raise ConfigError(f"{f}: [[noise]] input {w['input']!r} is not an input; the "
                               f"inputs are {names_in}")
-        if w["spectrum"] not in ("white", "dryden"):
-            raise ConfigError(f"{f}: [[noise]] {w['input']!r}: spectrum {w['spectrum']!r}; "
-                              "use 'white' or 'dryden'")
-        if w["spectrum"] == "dryden" and (w.get("length_m") is None
-                                          or w.get("airspeed") not in variables):
-            raise ConfigError(f"{f}: [[noise]] {w['input']!r}: a Dryden spectrum needs "
-                              "length_m and airspeed (a schedule variable of true airspeed)")
         if inputs[names_in.index(w["input"])].measured:
-            raise ConfigError(f"{f}: [[noise]] {w['input']!r} is bound to channels "
+            raise ConfigError(f"{f}: {who} is bound to channels "
                               f"{inputs[names_in.index(w['input'])].channels} or a value; "
                               "process noise is an unmeasured input (neither)")
-        noise.append(ProcessNoise(w["input"], w["spectrum"], float(w["sigma"]),
-                                  w.get("length_m"), w.get("airspeed")))
+        if any(x.input == w["input"] for x in noise):
+            raise ConfigError(f"{f}: {who} is described twice")
+        if w["spectrum"] == "white":
+            if "psd" not in w or set(w) & {"sigma", "length_m", "airspeed"}:
+                raise ConfigError(f"{f}: {who}: a white spectrum takes psd (one-sided, "
+                                  "unit^2/Hz) and nothing else")
+            if not float(w["psd"]) >= 0:
+                raise ConfigError(f"{f}: {who}: psd = {w['psd']} must be >= 0")
+            noise.append(ProcessNoise(w["input"], "white", psd=float(w["psd"])))
+        elif w["spectrum"] == "dryden":
+            if not {"sigma", "length_m", "airspeed"} <= set(w) or "psd" in w:
+                raise ConfigError(f"{f}: {who}: a Dryden spectrum takes sigma, length_m and "
+                                  "airspeed (a schedule variable of true airspeed)")
+            var = next((v for v in schedule if v.name == w["airspeed"]), None)
+            if var is None or dict(var.powers) != {"true_airspeed_mps": 1.0}:
+                raise ConfigError(f"{f}: {who}: airspeed = {w['airspeed']!r} must name a "
+                                  "schedule variable that is {true_airspeed_mps = 1}")
+            if not (float(w["sigma"]) >= 0 and float(w["length_m"]) > 0):
+                raise ConfigError(f"{f}: {who}: sigma = {w['sigma']} must be >= 0 and "
+                                  f"length_m = {w['length_m']} > 0")
+            noise.append(ProcessNoise(w["input"], "dryden", float(w["sigma"]),
+                                      float(w["length_m"]), str(w["airspeed"])))
+        else:
+            raise ConfigError(f"{f}: {who}: spectrum {w['spectrum']!r}; use 'white' or "
+                              "'dryden'")
+    silent = [i.name for i in inputs if not i.measured
+              and not any(w.input == i.name for w in noise)]
+    if silent:
+        raise ConfigError(f"{f}: inputs {silent} have no channels, no value and no [[noise]] "
+                          "spectrum: bind them to channels, give a value, or describe them")
 
     joints = []
     for k, j in enumerate(doc.get("joints", [])):
@@ -413,6 +450,7 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
             float(j["stiffness"]),
             _array(f, f"{where}.displacement_input", j["displacement_input"], (m,))
             if "displacement_input" in j else None,
+            float(j.get("damping", 0.0)),
             _array(f, f"{where}.rate_input", j["rate_input"], (m,))
             if "rate_input" in j else None,
             str(j.get("displacement_unit", "rad")), str(j.get("moment_unit", "N·m"))))
@@ -440,9 +478,9 @@ def model_document(model: LinearModel) -> dict:
                   "description": str(model.meta.get("description", ""))},
         "states": {"names": list(model.states), "units": list(model.state_units)},
         "schedule": {v.name: dict(v.powers) for v in model.schedule},
-        "inputs": [{"name": i.name, "unit": i.unit, "channels": list(i.channels),
-                    "scale": i.scale, **({} if i.value is None else {"value": i.value})}
-                   for i in model.inputs],
+        "inputs": [{"name": i.name, "unit": i.unit, "value": i.value} if i.value is not None
+                   else {"name": i.name, "unit": i.unit, "channels": list(i.channels),
+                         "scale": i.scale} for i in model.inputs],
         "outputs": [{"name": o.name, "unit": o.unit, "channel": o.channel, "scale": o.scale,
                      "noise_rms": o.noise_rms} for o in model.outputs],
         "matrices": {k: _matrix_doc(getattr(model, k)) for k in ("A", "B", "C", "D")},
@@ -453,7 +491,8 @@ def model_document(model: LinearModel) -> dict:
     if model.noise:
         doc["noise"] = [{k: v for k, v in (("input", w.input), ("spectrum", w.spectrum),
                                             ("sigma", w.sigma), ("length_m", w.length_m),
-                                            ("airspeed", w.airspeed)) if v is not None}
+                                            ("airspeed", w.airspeed), ("psd", w.psd))
+                                  if v is not None}
                         for w in model.noise]
     if model.joints:
         doc["joints"] = [{
@@ -461,7 +500,8 @@ def model_document(model: LinearModel) -> dict:
             "feedback": j.feedback.tolist(),
             "output_feedback": {o.name: float(c) for o, c in zip(model.outputs,
                                                                  j.output_feedback) if c},
-            "stiffness": j.stiffness, "displacement_unit": j.displacement_unit,
+            "stiffness": j.stiffness, "damping": j.damping,
+            "displacement_unit": j.displacement_unit,
             "moment_unit": j.moment_unit,
             **({"displacement_input": j.displacement_input.tolist()}
                if j.displacement_input is not None else {}),
