@@ -72,11 +72,23 @@ def test_save_and_load_give_back_the_same_model(tmp_path):
     m = _example()
     path = save_model(m, tmp_path / "m.toml")
     back = load_model(path)
-    assert model_document(back) == model_document(m)
+    # field by field against the model read from the document (a field the writer dropped
+    # would come back as its default)
+    assert (back.name, back.states, back.state_units) == (m.name, m.states, m.state_units)
+    assert back.inputs == m.inputs and back.outputs == m.outputs and back.noise == m.noise
+    assert [dict(v.powers) for v in back.schedule] == [dict(v.powers) for v in m.schedule]
+    assert back.meta["description"] == m.meta["description"] != ""
     for k in ("A", "B", "C", "D"):
         a, b = getattr(m, k), getattr(back, k)
         np.testing.assert_array_equal(a.const, b.const)
         assert [n for n, _ in a.terms] == [n for n, _ in b.terms]
+        for (_, x), (_, y) in zip(a.terms, b.terms):
+            np.testing.assert_array_equal(x, y)
+    (j,), (jb,) = m.joints, back.joints
+    for f in ("displacement", "rate", "feedback", "output_feedback", "displacement_input",
+              "rate_input"):
+        np.testing.assert_array_equal(getattr(j, f), getattr(jb, f))
+    assert (jb.name, jb.stiffness, jb.damping) == (j.name, j.stiffness, j.damping)
 
 
 def test_a_step_of_the_command_against_the_analytic_second_order_response():
