@@ -9,6 +9,7 @@ and no UI.
 """
 
 from ._drive import BindingReport, ModelDrive, check_binding, check_stable, drive_from_blocks
+from ._spectra import input_psd, output_psd
 from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
 from ._model import (
     FORMAT_VERSION,
@@ -41,9 +42,11 @@ __all__ = [
     "ScheduleVariable",
     "check_binding",
     "check_stable",
+    "input_psd",
     "drive_from_blocks",
     "load_model",
     "model_document",
+    "output_psd",
     "parse_model",
     "save_model",
     "simulate_linear",
