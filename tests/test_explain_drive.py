@@ -125,15 +125,25 @@ def test_an_unstable_model_is_refused_naming_the_condition_and_eigenvalue(rec):
 
 
 def test_the_bound_model_flies_on_the_recording_s_grid(rec):
-    """End to end: bound, checked and flown; the simulated gauge follows K (alpha - delta)
-    of the simulated states and the recorded command (a consistency check of the binding,
-    not of the physics)."""
+    """End to end on a recording of another generator: bound, checked and flown over 10 s.
+    Its q moves by about 1 % here, so at rel_tol = 2 % the matrices are discretised once,
+    at rel_tol = 0 at every change of the held 50 Hz schedule (about 50 times a second at
+    most); both flights agree to the schedule's own effect."""
     m = parse_model(_model(), "m.toml")
     d = drive_from_blocks(m, rec.blocks, rec.registry)
+    check_stable(m, d.schedule)
     sl = slice(0, 20_000)
-    r = simulate_linear(m, d.t_ns[sl], d.u[sl], {k: v[sl] for k, v in d.schedule.items()})
-    np.testing.assert_allclose(r.y[:, 0], 8000.0 * (r.x[:, 1] - d.u[sl, 0]), atol=1e-9)
-    assert np.all(np.isfinite(r.y))
+    sched = {k: v[sl] for k, v in d.schedule.items()}
+    coarse = simulate_linear(m, d.t_ns[sl], d.u[sl], sched, rel_tol=0.02)
+    fine = simulate_linear(m, d.t_ns[sl], d.u[sl], sched)
+    assert len(coarse.rediscretised) == 1
+    changes = 1 + np.count_nonzero(np.any(np.diff(np.column_stack(list(sched.values())),
+                                                  axis=0) != 0, axis=1))
+    assert len(fine.rediscretised) == changes and changes <= 10 * 50 + 1
+    rms = np.sqrt(np.mean(fine.y[:, 0] ** 2))
+    assert np.all(np.isfinite(fine.y)) and rms > 0
+    # q moving 1 % changes the hinge stiffness by about 2.5e-4 of itself
+    assert np.sqrt(np.mean((coarse.y[:, 0] - fine.y[:, 0]) ** 2)) < 1e-3 * rms
 
 
 def test_lco_model_check_reports_the_binding_or_one_error_naming_what_is_missing(rec, tmp_path,

@@ -24,8 +24,10 @@ from ._model import LinearModel
 
 __all__ = ["ModelDrive", "BindingReport", "drive_from_blocks", "check_stable", "check_binding"]
 
-#: flight quantity -> (role, canonical unit of the role's quantity -> quantity's unit)
-_ROLE_OF = {"dynamic_pressure_pa": "q", "mach": "mach", "nz_g": "nz"}
+#: flight quantity -> the roles it is computed from
+_ROLES_OF = {"dynamic_pressure_pa": {"q"}, "mach": {"mach"}, "nz_g": {"nz"},
+             "prandtl_glauert": {"mach"}, "true_airspeed_mps": {"mach", "altitude"},
+             "density_kgpm3": {"altitude"}}
 
 
 @dataclass(frozen=True)
@@ -62,8 +64,8 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
                       rate_hz: float | None = None) -> ModelDrive:
     """Bind ``model`` to a recording.
 
-    The grid runs at ``rate_hz`` (default: the fastest rate among the channels the model
-    names) over the stretch where every one of them has data.
+    The grid is the fastest named channel's own samples (or, with ``rate_hz``, an even grid
+    at that rate) over the stretch where every channel the model names has data.
 
     Raises
     ------
@@ -97,14 +99,7 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
     for o in model.outputs:
         want[f"output {o.name}"] = [channel(o.channel, f"output {o.name!r}")]
     needs = {q for v in model.schedule for q in v.powers}
-    flight_roles = set()
-    for q in needs:
-        if q in _ROLE_OF:
-            flight_roles.add(_ROLE_OF[q])
-        elif q in ("true_airspeed_mps", "density_kgpm3"):
-            flight_roles |= {"mach", "altitude"} if q == "true_airspeed_mps" else {"altitude"}
-        elif q == "prandtl_glauert":
-            flight_roles.add("mach")
+    flight_roles = set().union(*(_ROLES_OF[q] for q in needs))
     for r in sorted(flight_roles):
         want[f"schedule {r}"] = [channel(f"role:{r}", f"the schedule ({sorted(needs)})")]
     if missing:

@@ -108,12 +108,12 @@ def simulate_linear(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
 
     ref = None
     for k in range(N):
-        p_k = dict(zip(names, P[k]))
         if ref is None or (names and np.any(np.abs(P[k] - ref) > tol)) \
-                or (tabled and entries(p_k) != ref_entries):
+                or (tabled and entries(dict(zip(names, P[k]))) != ref_entries):
             ref = P[k].copy()
-            ref_entries = entries(p_k)
-            A, B, C, D = model.matrices(dict(zip(names, ref)))
+            p_ref = dict(zip(names, ref))
+            ref_entries = entries(p_ref)
+            A, B, C, D = model.matrices(p_ref)
             Phi, Gam = zoh(A, B, dt)
             marks.append(k)
             if k == 0:

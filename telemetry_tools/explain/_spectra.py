@@ -47,10 +47,10 @@ def output_psd(model: LinearModel, p: Mapping[str, float], f_hz: np.ndarray) -> 
         return out
     eye = np.eye(n)
     idx = [k for k, _ in cols]
+    S = np.column_stack([input_psd(w, f, p) for _, w in cols])  # (frequencies, inputs)
     for i, fi in enumerate(f):
         # (j w I - A)^-1 B for the noise columns only
         X = np.linalg.solve(2j * np.pi * fi * eye - A, B[:, idx])
         H = C @ X + D[:, idx]
-        S = np.array([input_psd(w, np.array([fi]), p)[0] for _, w in cols])
-        out[i] = (np.abs(H) ** 2) @ S
+        out[i] = (np.abs(H) ** 2) @ S[i]
     return out
