@@ -17,7 +17,7 @@ import numpy as np
 
 from .theodorsen import section_aero
 
-__all__ = ["TypicalSection", "SingleDof", "LinearSystem", "conner1997", "DOF_NAMES"]
+__all__ = ["TypicalSection", "SingleDof", "LinearSystem", "DescriptorTerms", "conner1997", "DOF_NAMES"]
 
 DOF_NAMES = ("h", "alpha", "beta")
 
@@ -107,6 +107,69 @@ class TypicalSection:
         n = self.n_dof
         return mu * M[:n, :n], mu * D[:n, :n], mu * K[:n, :n]
 
+    def descriptor_terms(self, *, hinge_stiffness: bool = True,
+                         hinge_stiffness_scale: float = 1.0) -> "DescriptorTerms":
+        """The aeroelastic equations in descriptor form, affine in the flight condition.
+
+        :meth:`linear_system` solves ``E s' = A s + B_force f + B_gust w_g`` for ``s'``;
+        here the equations are kept unsolved, their force rows multiplied by the density
+        (which makes every coefficient a constant or one flight quantity times a constant)
+        and the kinematic rows written ``q' = q_dot``. With ``s_a`` the aerodynamic
+        factor (``aero_scale``)::
+
+            E = E0 + rho s_a E_rho
+            A = A0 + rho U s_a A_rho_u + rho U^2 s_a A_rho_u2 + U A_u
+            B_gust = rho U s_a B_gust_rho_u
+
+        The lag rows (Theodorsen's circulation states) are not multiplied by the density
+        and their coefficients do not carry ``s_a``, as in :meth:`linear_system`.
+        """
+        n, nl = self.n_dof, 2
+        N = 2 * n + nl
+        # rho * mu is m / (pi b^2): the structure at unit density is the density-scaled one
+        Ms, Ds, Ks = self.dimensionless_structure(1.0)
+        Ks = Ks.copy()
+        Ks[self.hinge_dof, self.hinge_dof] *= hinge_stiffness_scale if hinge_stiffness else 0.0
+        aero = section_aero(self.a, self.c)
+        wa, b = self.omega_alpha, self.b_m
+        bw = b * wa  # V = U / bw
+        z = lambda: np.zeros((N, N))  # noqa: E731
+        E0, E_rho, A0, A_rho_u, A_rho_u2, A_u = z(), z(), z(), z(), z(), z()
+        E0[:n, :n] = Ms
+        E_rho[:n, :n] = -aero.M_a
+        A0[:n, :n] = -Ds
+        A0[:n, n:2 * n] = -Ks
+        A_rho_u[:n, :n] = aero.D_a / bw
+        A_rho_u[:n, 2 * n:] = aero.L_lag / bw
+        A_rho_u2[:n, n:2 * n] = aero.K_a / bw**2
+        E0[n:2 * n, n:2 * n] = np.eye(n)
+        A0[n:2 * n, :n] = np.eye(n)
+        E0[2 * n:, 2 * n:] = np.eye(nl)
+        E0[2 * n:, :n] = -aero.Q_a
+        A_u[2 * n:, :n] = aero.Q_v / bw
+        A_u[2 * n:, 2 * n:] = -np.diag(aero.lag_rates) / bw
+        # Physical state s = T y (y = [xi', xi, x] in tau = wa t): E_d y' = F_d y becomes
+        # (E_d T^-1 / wa) s' = F_d T^-1 s, and the kinematic rows are multiplied by wa S to
+        # read q' = q_dot.
+        S = np.ones(n)
+        S[0] = b
+        Tinv = np.diag(1 / np.concatenate([wa * S, S, np.ones(nl)]))
+        row = np.ones(N)
+        row[n:2 * n] = wa * S
+        R = np.diag(row)
+        E0, E_rho = R @ E0 @ Tinv / wa, R @ E_rho @ Tinv / wa
+        A0, A_rho_u, A_rho_u2, A_u = (R @ M @ Tinv for M in (A0, A_rho_u, A_rho_u2, A_u))
+        # A moment (N·m per span) on a rotational DOF, a force (N per span) on h: the
+        # dimensionless generalised force times the density is force / (pi b^3 wa^2),
+        # moment / (pi b^4 wa^2).
+        B_force = np.zeros((N, n))
+        B_force[:n, :] = np.diag([1 / (np.pi * b**3 * wa**2)]
+                                 + [1 / (np.pi * b**4 * wa**2)] * (n - 1))
+        # The quasi-steady gust w_g / U acts like the pitch angle on the circulatory forces.
+        B_gust = np.zeros(N)
+        B_gust[:n] = aero.K_a[:, 1] / bw**2
+        return DescriptorTerms(E0, E_rho, A0, A_rho_u, A_rho_u2, A_u, B_force, B_gust, n, nl)
+
     def linear_system(self, U_mps: float, rho_kgm3: float, *, hinge_stiffness: bool = True,
                       aero_scale: float = 1.0, hinge_stiffness_scale: float = 1.0
                       ) -> "LinearSystem":
@@ -172,6 +235,33 @@ class TypicalSection:
         Bgust = wa * T @ np.linalg.solve(E, Bg)
         return LinearSystem(A=A, B_force=B, B_gust=Bgust[:, 0], n_dof=n, n_aero=nl,
                             U_mps=U_mps, rho_kgm3=rho_kgm3)
+
+
+@dataclass(frozen=True, eq=False)
+class DescriptorTerms:
+    """``E s' = A s + B_force f + B_gust w_g``, affine in the flight condition (see
+    :meth:`TypicalSection.descriptor_terms`); ``s = [q_dot, q, x_aero]`` in physical
+    units, ``f`` per span."""
+
+    E0: np.ndarray
+    E_rho: np.ndarray
+    A0: np.ndarray
+    A_rho_u: np.ndarray
+    A_rho_u2: np.ndarray
+    A_u: np.ndarray
+    B_force: np.ndarray
+    B_gust_rho_u: np.ndarray
+    n_dof: int
+    n_aero: int
+
+    def at(self, U_mps: float, rho_kgm3: float, aero_scale: float = 1.0
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(E, A, B_force, B_gust) at airspeed ``U_mps``, density ``rho_kgm3``."""
+        rs = rho_kgm3 * aero_scale
+        E = self.E0 + rs * self.E_rho
+        A = (self.A0 + rs * U_mps * self.A_rho_u + rs * U_mps**2 * self.A_rho_u2
+             + U_mps * self.A_u)
+        return E, A, self.B_force.copy(), rs * U_mps * self.B_gust_rho_u
 
 
 @dataclass(frozen=True, eq=False)

@@ -205,6 +205,20 @@ def _cmd_model_check(args) -> int:
     return 0
 
 
+def _cmd_model_export(args) -> int:
+    from simulator import load_scenario
+    from simulator.export import export_linear_model
+
+    from .explain import save_model
+
+    model = export_linear_model(load_scenario(args.scenario))
+    path = save_model(model, args.output)
+    print(f"{path}: {model.n_states} states, inputs {[i.name for i in model.inputs]}, "
+          f"outputs {[o.channel for o in model.outputs]}, joint "
+          f"{[j.name for j in model.joints]}", file=sys.stderr)
+    return 0
+
+
 def _cmd_rerun(args) -> int:
     import os
     from pathlib import Path
@@ -426,6 +440,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("recording", help="MCAP recording")
     m.add_argument("--json", action="store_true", help="the report as JSON")
     m.set_defaults(func=_cmd_model_check)
+    m = msub.add_parser("export", help="write a scenario's linear part (its nonlinear "
+                        "elements off) as a model file, with a joint at the hinge")
+    m.add_argument("scenario", help="built-in scenario name or scenario TOML")
+    m.add_argument("-o", "--output", required=True, metavar="MODEL.toml",
+                   help="model file to write")
+    m.set_defaults(func=_cmd_model_export)
 
     s = sub.add_parser("rerun", help="write the Rerun log view of a recording (.rrd): every "
                        "channel, events, modal estimates, the zero band")

@@ -43,6 +43,7 @@ class ModelDrive:
     measured: np.ndarray
     schedule: Mapping[str, np.ndarray]
     bound: Mapping[str, str]
+    left_out_ns: tuple[tuple[int, int], ...] = ()  # unbroken stretches not used (gaps)
 
 
 def _series(blocks: list[Block], channel: str) -> tuple[np.ndarray, np.ndarray]:
@@ -61,11 +62,15 @@ def _held(t_src: np.ndarray, x_src: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegistry,
-                      rate_hz: float | None = None) -> ModelDrive:
+                      rate_hz: float | None = None,
+                      t_range_ns: tuple[int, int] | None = None) -> ModelDrive:
     """Bind ``model`` to a recording.
 
     The grid is the fastest named channel's own samples (or, with ``rate_hz``, an even grid
-    at that rate) over the stretch where every channel the model names has data.
+    at that rate) over the stretch where every channel the model names has data, within
+    ``t_range_ns`` if given. Where the fastest channel has gaps (a ground run and the
+    flight recorded apart, a dropout) the longest unbroken stretch is used and the others
+    are listed in :attr:`ModelDrive.left_out_ns`.
 
     Raises
     ------
@@ -115,29 +120,43 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
     if empty:
         raise ValidationError(f"channels {empty} are registered but the recording holds no "
                               f"sample of them; model {model.name!r} needs them")
-    for c, (_, x) in series.items():
-        bad = int(np.count_nonzero(~np.isfinite(x)))
-        if bad:
-            raise ValidationError(f"channel {c!r} holds {bad} invalid (not finite) samples; "
-                                  f"model {model.name!r} needs it whole: cut the stretch out "
-                                  "of the recording first")
     t0 = max(t[0] for t, _ in series.values())
     t1 = min(t[-1] for t, _ in series.values())
+    if t_range_ns is not None:
+        t0, t1 = max(t0, int(t_range_ns[0])), min(t1, int(t_range_ns[1]))
     if t1 <= t0:
-        raise ValidationError(f"the channels {used} do not overlap in time")
+        raise ValidationError(f"the channels {used} do not overlap in time"
+                              + ("" if t_range_ns is None else
+                                 f" within {t_range_ns[0] / 1e9:.3f}-{t_range_ns[1] / 1e9:.3f} s"))
+    left_out: list[tuple[int, int]] = []
     if rate_hz is None:
         # on the fastest channel's own samples: its values are then exact, not held
         fastest = max(used, key=lambda c: registry.get(c).rate_hz)
         rate_hz = registry.get(fastest).rate_hz
         ts = series[fastest][0]
         t = ts[(ts >= t0) & (ts <= t1)]
-        if t.size > 1 and np.ptp(np.diff(t)) > 1:
-            raise ValidationError(f"channel {fastest!r} has gaps between "
-                                  f"{t0 / 1e9:.3f} and {t1 / 1e9:.3f} s; a model is flown on "
-                                  "an unbroken grid: bind a stretch without them")
+        step = np.diff(t)
+        if t.size > 2 and np.ptp(step) > 1:
+            # A gap (ground run to flight, a telemetry dropout): the model is flown on one
+            # unbroken stretch, the longest; the others are reported, not lost silently.
+            cuts = np.flatnonzero(step > np.median(step) + 1) + 1
+            pieces = np.split(t, cuts)
+            longest = max(range(len(pieces)), key=lambda k: pieces[k].size)
+            left_out = [(int(p[0]), int(p[-1])) for k, p in enumerate(pieces) if k != longest]
+            t = pieces[longest]
     else:
         n = int(np.floor((t1 - t0) * rate_hz / 1e9)) + 1
         t = t0 + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+    for c, (tc, x) in series.items():
+        # the samples the grid holds: from the one at or before its start to its end
+        a = max(int(np.searchsorted(tc, t[0], side="right")) - 1, 0)
+        b = int(np.searchsorted(tc, t[-1], side="right"))
+        bad = int(np.count_nonzero(~np.isfinite(x[a:b])))
+        if bad:
+            raise ValidationError(f"channel {c!r} holds {bad} invalid (not finite) samples "
+                                  f"between {t[0] / 1e9:.3f} and {t[-1] / 1e9:.3f} s; model "
+                                  f"{model.name!r} needs it whole there: cut the stretch out "
+                                  "of the recording first (or bind another with t_range_ns)")
     n = t.size
 
     def on_grid(c: str) -> np.ndarray:
@@ -179,8 +198,11 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
             raise ValidationError(f"channel {c_alt!r} (pressure altitude): {e}") from None
         quantities["density_kgpm3"] = np.asarray(rho, float)
         if "mach" in flight_roles:
-            quantities["true_airspeed_mps"] = quantities["mach"] * atm.speed_of_sound_mps(temp_k)
-    return ModelDrive(t, u, y, model.schedule_values(quantities), bound)
+            # (a Mach channel's noise on the ground reads below zero: no airspeed is)
+            quantities["true_airspeed_mps"] = (np.clip(quantities["mach"], 0.0, None)
+                                               * atm.speed_of_sound_mps(temp_k))
+    return ModelDrive(t, u, y, model.schedule_values(quantities), bound,
+                      tuple(left_out))
 
 
 def check_stable(model: LinearModel, schedule: Mapping[str, np.ndarray],
@@ -224,15 +246,22 @@ class BindingReport:
     n_samples: int
     schedule_range: Mapping[str, tuple[float, float]]
     unmeasured: tuple[str, ...]
+    t_range_ns: tuple[int, int] = (0, 0)  # the stretch bound (first and last sample)
+    left_out_ns: tuple[tuple[int, int], ...] = ()  # stretches beyond a gap, not bound
 
     def to_dict(self) -> dict:
         return {"model": self.model, "bound": dict(self.bound), "rate_hz": self.rate_hz,
                 "n_samples": self.n_samples,
                 "schedule_range": {k: list(v) for k, v in self.schedule_range.items()},
-                "unmeasured": list(self.unmeasured)}
+                "unmeasured": list(self.unmeasured), "t_range_ns": list(self.t_range_ns),
+                "left_out_ns": [list(x) for x in self.left_out_ns]}
 
     def __str__(self) -> str:
-        lines = [f"model {self.model!r}: {self.n_samples} samples at {self.rate_hz:g} Hz"]
+        a, b = self.t_range_ns
+        lines = [f"model {self.model!r}: {self.n_samples} samples at {self.rate_hz:g} Hz, "
+                 f"{a / 1e9:.3f}-{b / 1e9:.3f} s"]
+        lines += [f"  left out beyond a gap: {x / 1e9:.3f}-{y / 1e9:.3f} s"
+                  for x, y in self.left_out_ns]
         lines += [f"  {name:<24} <- {ch}" for name, ch in self.bound.items()]
         lines += [f"  {name:<24} unmeasured (its [[noise]] spectrum)" for name in self.unmeasured]
         lines += [f"  schedule {k:<15} {lo:.6g} .. {hi:.6g}"
@@ -250,4 +279,5 @@ def check_binding(model: LinearModel, blocks: Iterable[Block],
     rate = 1e9 / float(np.mean(np.diff(d.t_ns))) if d.t_ns.size > 1 else float("nan")
     ranges = {k: (float(np.min(v)), float(np.max(v))) for k, v in d.schedule.items()}
     return BindingReport(model.name, dict(d.bound), rate, int(d.t_ns.size), ranges,
-                         tuple(i.name for i in model.inputs if not i.measured))
+                         tuple(i.name for i in model.inputs if not i.measured),
+                         (int(d.t_ns[0]), int(d.t_ns[-1])), d.left_out_ns)
