@@ -1,0 +1,283 @@
+"""Windowed spectral likelihood fits of the model to a recording's random response.
+
+In a window of quiet flight (no excitation) the outputs respond to the unmeasured
+turbulence; the model says their cross-spectral matrix is
+
+    S(f) = g^2 H(f) S_w(f) H(f)^H + diag(n_i^2 noise_i^2 / (fs / 2))
+
+with H the transfer from the process-noise inputs, S_w their spectra, ``g`` a turbulence
+scale and ``n_i`` the measurement-noise scales (both nuisance). The joint's stiffness and
+damping are left free, ``K -> psi K`` and ``c -> c + eta K / omega_j`` (``eta`` a loss
+factor at the joint's own mode), and fitted by the Whittle likelihood of the window's
+Welch cross-spectra (Whittle 1953; Pintelon & Schoukens 2012, ch. 7, for its use with
+averaged spectra). A stiffness that dips near zero load is a freeplay; stiffer and more
+damped at low amplitude, a friction (Kerschen et al. 2006, section 3).
+
+Pure numpy and scipy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+from scipy import optimize, signal
+
+from ..errors import ValidationError
+from ._model import Joint, LinearModel
+from ._spectra import input_psd
+
+__all__ = ["joint_matrices", "transfer", "cross_spectra", "WindowFit", "fit_window",
+           "joint_mode_hz"]
+
+
+def joint_matrices(model: LinearModel, p: Mapping[str, float],
+                   changes: Mapping[str, tuple[float, float]] | None = None
+                   ) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of the explicit form at schedule ``p``, each joint named in
+    ``changes`` given ``(dk, dc)`` more stiffness and damping than nominal: its moment
+    ``(K + dk) d + (c + dc) d'`` fed back through the joint (to the states' E x' and to
+    the outputs that measure it, G x' seeing the new x')."""
+    A, B = model.A.at(p), model.B.at(p)
+    C, D = model.C.at(p), model.D.at(p)
+    m = B.shape[1]
+    for j in model.joints:
+        dk, dc = (changes or {}).get(j.name, (0.0, 0.0))
+        if dk == 0 and dc == 0:
+            continue
+        row = dk * j.displacement + dc * j.rate
+        row_u = np.zeros(m)
+        if j.displacement_input is not None:
+            row_u = row_u + dk * j.displacement_input
+        if j.rate_input is not None:
+            row_u = row_u + dc * j.rate_input
+        A = A + np.outer(j.feedback, row)
+        B = B + np.outer(j.feedback, row_u)
+        C = C + np.outer(j.output_feedback, row)
+        D = D + np.outer(j.output_feedback, row_u)
+    if model.E is not None:
+        E = model.E.at(p)
+        A, B = np.linalg.solve(E, A), np.linalg.solve(E, B)
+    if model.G is not None:
+        G = model.G.at(p)
+        C, D = C + G @ A, D + G @ B
+    return A, B, C, D
+
+
+def transfer(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+             f_hz: np.ndarray) -> np.ndarray:
+    """H(j 2 pi f) = C (j w I - A)^-1 B + D at every frequency: (frequencies, outputs,
+    inputs)."""
+    n = A.shape[0]
+    s = 2j * np.pi * np.asarray(f_hz, float)
+    M = s[:, None, None] * np.eye(n)[None] - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B, (s.size,) + B.shape))
+    return np.einsum("ij,fjk->fik", C, X) + D[None]
+
+
+def cross_spectra(y: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Welch cross-spectral matrix (one-sided, per Hz) of the columns of ``y``: (f,
+    P[f, i, j], number of segments), Hann segments overlapping by half, each detrended
+    (the static load drifting through a wind-up turn is not a random response)."""
+    y = np.asarray(y, float)
+    N, p = y.shape
+    nperseg = min(int(nperseg), N)
+    step = nperseg // 2
+    starts = range(0, N - nperseg + 1, step)
+    win = signal.get_window("hann", nperseg)
+    scale = 1.0 / (fs * np.sum(win**2))
+    f = np.fft.rfftfreq(nperseg, 1 / fs)
+    P = np.zeros((f.size, p, p), complex)
+    k = 0
+    for a in starts:
+        seg = signal.detrend(y[a:a + nperseg], axis=0, type="linear") * win[:, None]
+        X = np.fft.rfft(seg, axis=0)
+        P += np.einsum("fi,fj->fij", X, X.conj())
+        k += 1
+    P *= scale / k
+    P[1:-1 if nperseg % 2 == 0 else None] *= 2.0
+    return f, P, k
+
+
+def joint_mode_hz(model: LinearModel, p: Mapping[str, float], joint: Joint) -> float:
+    """The frequency of the mode that moves the joint most (its displacement per unit
+    modal amplitude, over the mode's own scale): the mode a change of the joint's
+    stiffness moves first."""
+    A = joint_matrices(model, p)[0]
+    w, V = np.linalg.eig(A)
+    osc = w.imag > 1e-6
+    if not np.any(osc):
+        raise ValidationError(f"model {model.name!r}: no oscillatory mode at {dict(p)}")
+    part = np.abs(joint.displacement @ V[:, osc]) / np.linalg.norm(V[:, osc], axis=0)
+    return float(w[osc][np.argmax(part)].imag / (2 * np.pi))
+
+
+@dataclass(frozen=True)
+class WindowFit:
+    """The Whittle fit of one window: the joint's stiffness ratio ``psi`` (fitted over
+    nominal) and added loss factor ``eta``, each with a standard error from the
+    likelihood's curvature; the nuisance turbulence scale and noise scales; the negative
+    log-likelihoods at the fit and with the joint nominal (``nll_nominal``, turbulence and
+    noise scales refitted), so ``2 (nll_nominal - nll)`` is the likelihood-ratio statistic
+    of a changed joint."""
+
+    t_start_ns: int
+    t_end_ns: int
+    psi: float
+    psi_se: float
+    eta: float
+    eta_se: float
+    gust_scale: float
+    noise_scale: tuple[float, ...]
+    nll: float
+    nll_nominal: float
+    n_segments: int
+    n_frequencies: int
+    joint_mode_hz: float
+
+
+def _nll(S_model: np.ndarray, P: np.ndarray, nu: int) -> float:
+    """The Whittle negative log-likelihood of the outputs' auto-spectra, summed over
+    outputs (a composite likelihood: the cross-spectra are left out, see
+    :func:`fit_window`)."""
+    s = np.real(np.einsum("fii->fi", S_model))
+    if np.any(s <= 0):
+        return np.inf
+    pa = np.real(np.einsum("fii->fi", P))
+    return float(nu * np.sum(np.log(s) + pa / s))
+
+
+def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: float,
+               joint: str, band_hz: tuple[float, float], outputs: Sequence[int],
+               *, nperseg: int, t_range_ns: tuple[int, int] = (0, 0),
+               fit_joint: bool = True) -> WindowFit:
+    """Fit one window ``y`` (samples x all the model's outputs, model units) at schedule
+    ``p``: the joint's stiffness ratio and loss factor free, with the turbulence and
+    measurement-noise scales (see the module docstring).
+
+    The likelihood is that of each output's auto-spectrum, summed (a composite
+    likelihood). The full cross-spectral one is nearly singular where one gust drives every
+    output: a relative phase between channels a fraction of a sample wrong (a recorder's
+    sample-and-hold, a sensor's own filter) then outweighs any change of the joint. The
+    standard errors treat the outputs as independent and are too small by up to the
+    square root of their number; the decisions are calibrated on controls."""
+    j = next((x for x in model.joints if x.name == joint), None)
+    if j is None:
+        raise ValidationError(f"model {model.name!r} has no joint {joint!r}; its joints are "
+                              f"{[x.name for x in model.joints]}")
+    if not model.noise:
+        raise ValidationError(f"model {model.name!r} has no [[noise]]: a random response "
+                              "cannot be compared without the spectrum that drives it")
+    outs = list(outputs)
+    f, P, nseg = cross_spectra(y[:, outs], fs, nperseg)
+    band = (f >= band_hz[0]) & (f <= band_hz[1])
+    f, P = f[band], P[band]
+    idx = [model.input_index(w.input) for w in model.noise]
+    # A Welch estimate is the spectrum seen through its taper's window (a lightly damped
+    # mode's peak is widened and lowered by it): the model's spectrum is put through the
+    # same window before it is compared (the debiased Whittle likelihood of Sykulski et
+    # al. 2019, Biometrika 106, 251-266).
+    kern, nu = _taper_kernel(f, fs, min(int(nperseg), y.shape[0]))
+    Sw = np.column_stack([input_psd(w, nu, p) for w in model.noise])
+    noise = np.array([model.outputs[k].noise_rms / model.outputs[k].scale for k in outs])
+    floor = noise**2 / (fs / 2)
+    # a floor for an output the model says is noiseless: a millionth of its own spectrum
+    floor = np.where(floor > 0, floor, 1e-6 * np.real(np.einsum("fii->fi", P)).mean(0) + 1e-300)
+    f_j = joint_mode_hz(model, p, j)
+    K = j.stiffness
+    w_j = 2 * np.pi * f_j
+
+    def spectra(theta):
+        log_psi, eta, log_g = theta[:3]
+        log_n = theta[3:]
+        dk = (np.exp(log_psi) - 1.0) * K
+        dc = eta * K / w_j
+        A, B, C, D = joint_matrices(model, p, {j.name: (dk, dc)})
+        if np.max(np.linalg.eigvals(A).real) >= 0:
+            return None
+        H = transfer(A, B[:, idx], C[outs], D[outs][:, idx], nu)  # (nu, o, k)
+        S = np.einsum("fik,fk,fjk->fij", H, Sw * np.exp(2 * log_g), H.conj())
+        S = np.einsum("kf,fij->kij", kern, S)
+        S = S + np.einsum("fi,ij->fij", np.broadcast_to(floor * np.exp(2 * log_n), (f.size,
+                                                                                   len(outs))),
+                          np.eye(len(outs)))
+        return S
+
+    def nll(theta):
+        S = spectra(theta)
+        return 1e300 if S is None else _nll(S, P, nseg)
+
+    n_out = len(outs)
+    start = np.zeros(3 + n_out)
+    # nominal joint: only the nuisance scales free
+    def nll_nom(th):
+        return nll(np.concatenate([[0.0, 0.0], th]))
+
+    r0 = optimize.minimize(nll_nom, np.zeros(1 + n_out), method="L-BFGS-B",
+                           bounds=[(-3, 3)] + [(-5, 8)] * n_out)
+    start[2:] = r0.x
+    if fit_joint:
+        best = None
+        for lp in (0.0, -0.7, -2.0):  # a freeplay can take most of the stiffness
+            x0 = start.copy()
+            x0[0] = lp
+            r = optimize.minimize(nll, x0, method="L-BFGS-B",
+                                  bounds=[(-6, 1.5), (-0.2, 2.0), (-3, 3)] + [(-5, 8)] * n_out)
+            if best is None or r.fun < best.fun:
+                best = r
+        theta = best.x
+        fun = float(best.fun)
+    else:
+        theta, fun = start, float(r0.fun)
+    se = _curvature_se(nll, theta, (0, 1))
+    psi = float(np.exp(theta[0]))
+    return WindowFit(int(t_range_ns[0]), int(t_range_ns[1]), psi, float(psi * se[0]),
+                     float(theta[1]), float(se[1]), float(np.exp(theta[2])),
+                     tuple(float(x) for x in np.exp(theta[3:])), fun, float(r0.fun), nseg,
+                     int(f.size), f_j)
+
+
+def _taper_kernel(f: np.ndarray, fs: float, nperseg: int, oversample: int = 4,
+                  reach_bins: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """(kernel[k, j], nu[j]): the expected Welch estimate at ``f[k]`` is sum_j kernel[k, j]
+    S(nu[j]) for a smooth one-sided spectrum S, the Hann taper's spectral window
+    |W(f - nu)|^2 / (fs sum w^2) on a grid ``oversample`` times finer than the bins,
+    ``reach_bins`` bins either side (rows normalised to 1 for the truncated tails)."""
+    df = fs / nperseg
+    step = df / oversample
+    # the fine grid on multiples of the step, so every offset f - nu is one too
+    j0 = max(int(np.floor((float(f.min()) - reach_bins * df) / step)), 1)
+    j1 = int(np.ceil((float(f.max()) + reach_bins * df) / step))
+    nu = np.arange(j0, j1 + 1) * step
+    w = signal.get_window("hann", nperseg)
+    Wsq = np.abs(np.fft.fft(w, nperseg * oversample)) ** 2  # at offsets m * step
+    off = np.rint((f[:, None] - nu[None, :]) / step).astype(np.int64)
+    kern = np.where(np.abs(off) <= reach_bins * oversample, Wsq[off % Wsq.size], 0.0)
+    kern /= kern.sum(axis=1, keepdims=True)
+    return kern, nu
+
+
+def _curvature_se(fun, theta: np.ndarray, which: Sequence[int]) -> np.ndarray:
+    """Standard errors of ``theta[which]`` from the inverse of the negative
+    log-likelihood's numerical Hessian (central differences)."""
+    k = len(theta)
+    h = np.full(k, 1e-3)
+    Hm = np.zeros((k, k))
+    f0 = fun(theta)
+    for a in range(k):
+        for b in range(a, k):
+            ea, eb = np.eye(k)[a] * h[a], np.eye(k)[b] * h[b]
+            if a == b:
+                v = (fun(theta + ea) - 2 * f0 + fun(theta - ea)) / h[a] ** 2
+            else:
+                v = (fun(theta + ea + eb) - fun(theta + ea - eb) - fun(theta - ea + eb)
+                     + fun(theta - ea - eb)) / (4 * h[a] * h[b])
+            Hm[a, b] = Hm[b, a] = v
+    try:
+        cov = np.linalg.inv(Hm)
+        d = np.diag(cov)
+    except np.linalg.LinAlgError:
+        d = np.full(k, np.inf)
+    d = np.where(d > 0, d, np.inf)
+    return np.sqrt(d[list(which)])
