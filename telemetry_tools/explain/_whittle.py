@@ -137,17 +137,6 @@ class WindowFit:
     joint_mode_hz: float
 
 
-def _nll(S_model: np.ndarray, P: np.ndarray, nu: int) -> float:
-    """The Whittle negative log-likelihood of the outputs' auto-spectra, summed over
-    outputs (a composite likelihood: the cross-spectra are left out, see
-    :func:`fit_window`)."""
-    s = np.real(np.einsum("fii->fi", S_model))
-    if np.any(s <= 0):
-        return np.inf
-    pa = np.real(np.einsum("fii->fi", P))
-    return float(nu * np.sum(np.log(s) + pa / s))
-
-
 def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: float,
                joint: str, band_hz: tuple[float, float], outputs: Sequence[int],
                *, nperseg: int, t_range_ns: tuple[int, int] = (0, 0),
@@ -188,25 +177,34 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
     K = j.stiffness
     w_j = 2 * np.pi * f_j
 
-    def spectra(theta):
-        log_psi, eta, log_g = theta[:3]
-        log_n = theta[3:]
-        dk = (np.exp(log_psi) - 1.0) * K
-        dc = eta * K / w_j
-        A, B, C, D = joint_matrices(model, p, {j.name: (dk, dc)})
-        if np.max(np.linalg.eigvals(A).real) >= 0:
-            return None
-        H = transfer(A, B[:, idx], C[outs], D[outs][:, idx], nu)  # (nu, o, k)
-        S = np.einsum("fik,fk,fjk->fij", H, Sw * np.exp(2 * log_g), H.conj())
-        S = np.einsum("kf,fij->kij", kern, S)
-        S = S + np.einsum("fi,ij->fij", np.broadcast_to(floor * np.exp(2 * log_n), (f.size,
-                                                                                   len(outs))),
-                          np.eye(len(outs)))
-        return S
+    cache: dict = {}
+
+    def response(log_psi: float, eta: float):
+        """Each output's auto-spectrum under unit turbulence, seen through the taper, for
+        the joint at (psi, eta); None where the model is unstable. Cached: the nuisance
+        scales' derivatives reuse it."""
+        key = (float(log_psi), float(eta))
+        if key not in cache:
+            dk = (np.exp(log_psi) - 1.0) * K
+            dc = eta * K / w_j
+            A, B, C, D = joint_matrices(model, p, {j.name: (dk, dc)})
+            if np.max(np.linalg.eigvals(A).real) >= 0:
+                cache[key] = None
+            else:
+                H = transfer(A, B[:, idx], C[outs], D[outs][:, idx], nu)  # (nu, o, k)
+                cache[key] = kern @ np.einsum("fik,fk->fi", np.abs(H) ** 2, Sw)
+            if len(cache) > 256:
+                cache.pop(next(iter(cache)))
+        return cache[key]
+
+    pa = np.real(np.einsum("fii->fi", P))
 
     def nll(theta):
-        S = spectra(theta)
-        return 1e300 if S is None else _nll(S, P, nseg)
+        R = response(theta[0], theta[1])
+        if R is None:
+            return 1e300
+        S = R * np.exp(2 * theta[2]) + floor * np.exp(2 * theta[3:])
+        return float(nseg * np.sum(np.log(S) + pa / S))
 
     n_out = len(outs)
     start = np.zeros(3 + n_out)
@@ -218,14 +216,19 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
                            bounds=[(-3, 3)] + [(-5, 8)] * n_out)
     start[2:] = r0.x
     if fit_joint:
-        best = None
-        for lp in (0.0, -0.7, -2.0):  # a freeplay can take most of the stiffness
-            x0 = start.copy()
-            x0[0] = lp
-            r = optimize.minimize(nll, x0, method="L-BFGS-B",
-                                  bounds=[(-6, 1.5), (-0.2, 2.0), (-3, 3)] + [(-5, 8)] * n_out)
-            if best is None or r.fun < best.fun:
-                best = r
+        # A freeplay can take most of the stiffness: the likelihood is scanned along the
+        # stiffness first (nuisance scales held), and the fit starts from the best point.
+        scan = []
+        for lp in np.log([0.03, 0.1, 0.2, 0.35, 0.5, 0.7, 0.85, 1.0, 1.2, 1.5]):
+            for eta in (0.0, 0.3):
+                r = optimize.minimize(lambda th: nll(np.concatenate([[lp, eta], th])),
+                                      start[2:], method="L-BFGS-B",
+                                      bounds=[(-3, 3)] + [(-5, 8)] * n_out)
+                scan.append((float(r.fun), lp, eta, tuple(r.x)))
+        _, lp, eta, nuis = min(scan)
+        x0 = np.concatenate([[lp, eta], nuis])
+        best = optimize.minimize(nll, x0, method="L-BFGS-B",
+                                 bounds=[(-6, 1.5), (-0.2, 2.0), (-3, 3)] + [(-5, 8)] * n_out)
         theta = best.x
         fun = float(best.fun)
     else:
@@ -238,8 +241,8 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
                      int(f.size), f_j)
 
 
-def _taper_kernel(f: np.ndarray, fs: float, nperseg: int, oversample: int = 4,
-                  reach_bins: int = 4) -> tuple[np.ndarray, np.ndarray]:
+def _taper_kernel(f: np.ndarray, fs: float, nperseg: int, oversample: int = 2,
+                  reach_bins: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """(kernel[k, j], nu[j]): the expected Welch estimate at ``f[k]`` is sum_j kernel[k, j]
     S(nu[j]) for a smooth one-sided spectrum S, the Hann taper's spectral window
     |W(f - nu)|^2 / (fs sum w^2) on a grid ``oversample`` times finer than the bins,
