@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from .errors import LcoError, ValidationError
+from .errors import ConfigError, LcoError, ValidationError
 
 __all__ = ["main", "build_parser"]
 
@@ -202,6 +202,60 @@ def _cmd_model_check(args) -> int:
     src = RecordingSource(args.recording)
     report = check_binding(model, src, src.registry)
     print(json.dumps(report.to_dict(), indent=1) if args.json else report)
+    return 0
+
+
+def _load_model_or_scenario(ref: str):
+    """A model file (docs/model_format.md), or a scenario (file or built-in name) exported
+    as one: the two forms ``lco explain --model`` takes."""
+    import tomllib
+    from pathlib import Path
+
+    from .explain import load_model
+
+    path = Path(ref)
+    if path.is_file():
+        try:
+            doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        if "matrices" in doc or "states" in doc:
+            return load_model(path)
+    from simulator import load_scenario
+    from simulator.export import export_linear_model
+
+    return export_linear_model(load_scenario(ref))
+
+
+def _cmd_explain(args) -> int:
+    import tomllib
+    from pathlib import Path
+
+    from .explain import ExplainConfig, explain
+    from .sources import RecordingSource
+
+    model = _load_model_or_scenario(args.model)
+    cfg = ExplainConfig()
+    if args.config:
+        try:
+            cfg = ExplainConfig.from_dict(tomllib.loads(Path(args.config).read_text("utf-8")))
+        except (OSError, tomllib.TOMLDecodeError) as e:
+            raise ConfigError(f"{args.config}: {e}") from None
+    src = RecordingSource(args.recording)
+
+    def progress(done, total):
+        print(f"\rspectral windows {done}/{total}", end="" if done < total else "\n",
+              file=sys.stderr, flush=True)
+
+    result = explain(model, src, src.registry, cfg, progress=progress)
+    doc = result.to_dict()
+    doc["recording"] = str(args.recording)
+    if args.output:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "explain.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        print(f"{out / 'explain.json'}", file=sys.stderr)
+    print(json.dumps(doc, indent=1) if args.json else result.summary())
     return 0
 
 
@@ -446,6 +500,18 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("-o", "--output", required=True, metavar="MODEL.toml",
                    help="model file to write")
     m.set_defaults(func=_cmd_model_export)
+
+    s = sub.add_parser("explain", help="where a recording departs from a model, and which "
+                       "missing physics explains it (freeplay, friction, a cubic spring, a "
+                       "gauge error, a missing mode), with the evidence")
+    s.add_argument("recording", help="MCAP recording")
+    s.add_argument("--model", required=True, metavar="MODEL",
+                   help="model file (docs/model_format.md), or a scenario (file or built-in "
+                   "name) whose linear part is the model")
+    s.add_argument("-o", "--output", metavar="REPORT_DIR", help="write explain.json there")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    s.add_argument("--config", metavar="EXPLAIN.toml", help="[locate] and [name] settings")
+    s.set_defaults(func=_cmd_explain)
 
     s = sub.add_parser("rerun", help="write the Rerun log view of a recording (.rrd): every "
                        "channel, events, modal estimates, the zero band")

@@ -1,6 +1,9 @@
 """Where a simulation and a recording differ, and which physics the model left out.
 
-The pure core of ``lco explain`` (issue 12). This first part holds the analyst's linear
+The pure core of ``lco explain`` (issue 12): :func:`explain` binds the analyst's model to a
+recording, locates where they differ (:func:`locate`: the joint's static restoring-force
+line, windowed spectral fits of its stiffness and damping by load, the residual
+spectrum) and names the mechanism (:func:`name_mechanisms`). It holds the analyst's linear
 model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
 flight condition, inputs and outputs bound to recorded channels, process and measurement
 noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
@@ -9,6 +12,9 @@ and no UI.
 """
 
 from ._drive import BindingReport, ModelDrive, check_binding, check_stable, drive_from_blocks
+from ._explain import ExplainConfig, Explanation, explain
+from ._locate import Evidence, Finding, LocateConfig, WindowEvidence, locate
+from ._name import MECHANISMS, Hypothesis, NameConfig, Naming, name_mechanisms
 from ._spectra import input_psd, output_psd
 from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
 from ._model import (
@@ -29,6 +35,19 @@ from ._model import (
 
 __all__ = [
     "BindingReport",
+    "Evidence",
+    "ExplainConfig",
+    "Explanation",
+    "Finding",
+    "Hypothesis",
+    "LocateConfig",
+    "MECHANISMS",
+    "NameConfig",
+    "Naming",
+    "WindowEvidence",
+    "explain",
+    "locate",
+    "name_mechanisms",
     "FORMAT_VERSION",
     "SCHEDULE_QUANTITIES",
     "Joint",

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import ValidationError
 
-__all__ = ["LineFit", "RestoringLine", "restoring_line"]
+__all__ = ["LineFit", "RestoringLine", "restoring_line", "LoadLine", "load_line"]
 
 
 @dataclass(frozen=True)
@@ -207,3 +207,44 @@ def restoring_line(d: np.ndarray, m: np.ndarray, nominal_stiffness: float, rate_
                          float(split_se), float(offset), float(offset_se), float(slope / K),
                          float(slope_se / K), float(cubic / K), float(cubic_se / K),
                          float(c_ratio), float(c_se), d_avg, m_avg)
+
+
+@dataclass(frozen=True)
+class LoadLine:
+    """A measured quantity against the model's predicted static joint moment, over the
+    slow averages of quiet flight: ``y = intercept + slope x + cubic x^3`` (x the
+    prediction), each term with its standard error. ``x``, ``y``: the averages."""
+
+    what: str
+    slope: float
+    slope_se: float
+    intercept: float
+    intercept_se: float
+    cubic: float
+    cubic_se: float
+    x_max: float
+    x: np.ndarray
+    y: np.ndarray
+
+    @property
+    def bend(self) -> float:
+        """The relative change of slope the cubic term makes at the largest load flown."""
+        return 3 * self.cubic * self.x_max**2 / self.slope if self.slope else float("nan")
+
+    @property
+    def bend_se(self) -> float:
+        return 3 * self.cubic_se * self.x_max**2 / abs(self.slope) if self.slope else \
+            float("nan")
+
+
+def load_line(what: str, x: np.ndarray, y: np.ndarray) -> LoadLine | None:
+    """Fit :class:`LoadLine` to slow averages ``x`` (predicted static moment) and ``y``
+    (what was measured); None with fewer than 8 averages or no spread in ``x``."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.size < 8 or np.ptp(x) <= 0:
+        return None
+    xm = float(np.max(np.abs(x)))
+    X = np.column_stack([np.ones(x.size), x / xm, (x / xm) ** 3])
+    coef, se = _lstsq(X, y)
+    return LoadLine(what, float(coef[1] / xm), float(se[1] / xm), float(coef[0]),
+                    float(se[0]), float(coef[2] / xm**3), float(se[2] / xm**3), xm, x, y)

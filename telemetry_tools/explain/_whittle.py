@@ -113,7 +113,7 @@ def joint_mode_hz(model: LinearModel, p: Mapping[str, float], joint: Joint) -> f
     return float(w[osc][np.argmax(part)].imag / (2 * np.pi))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays
 class WindowFit:
     """The Whittle fit of one window: the joint's stiffness ratio ``psi`` (fitted over
     nominal) and added loss factor ``eta``, each with a standard error from the
@@ -135,6 +135,8 @@ class WindowFit:
     n_segments: int
     n_frequencies: int
     joint_mode_hz: float
+    f_hz: np.ndarray | None = None  # the fitted frequencies
+    ratio: np.ndarray | None = None  # (f, outputs fitted): measured over fitted spectrum
 
 
 def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: float,
@@ -235,10 +237,12 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
         theta, fun = start, float(r0.fun)
     se = _curvature_se(nll, theta, (0, 1))
     psi = float(np.exp(theta[0]))
+    R = response(theta[0], theta[1])
+    S = R * np.exp(2 * theta[2]) + floor * np.exp(2 * theta[3:])
     return WindowFit(int(t_range_ns[0]), int(t_range_ns[1]), psi, float(psi * se[0]),
                      float(theta[1]), float(se[1]), float(np.exp(theta[2])),
                      tuple(float(x) for x in np.exp(theta[3:])), fun, float(r0.fun), nseg,
-                     int(f.size), f_j)
+                     int(f.size), f_j, f, pa / S)
 
 
 def _taper_kernel(f: np.ndarray, fs: float, nperseg: int, oversample: int = 2,

@@ -1,0 +1,132 @@
+"""``lco explain``'s core: bind the model to the recording, locate, name.
+
+Pure: blocks and a registry in (any source), an :class:`Explanation` out; the CLI and the
+report are adapters around it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, fields
+from typing import Callable, Iterable, Mapping
+
+import numpy as np
+
+from ..blocks import Block
+from ..channels import ChannelRegistry
+from ..errors import ConfigError
+from ._drive import check_stable, drive_from_blocks
+from ._locate import Evidence, LocateConfig, locate
+from ._model import LinearModel
+from ._name import NameConfig, Naming, name_mechanisms
+
+__all__ = ["ExplainConfig", "Explanation", "explain"]
+
+
+@dataclass(frozen=True)
+class ExplainConfig:
+    """``[locate]`` and ``[name]`` settings (docs/explain.md); unknown keys are refused."""
+
+    locate: LocateConfig = LocateConfig()
+    name: NameConfig = NameConfig()
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "ExplainConfig":
+        unknown = sorted(set(d) - {"locate", "name"})
+        if unknown:
+            raise ConfigError(f"explain configuration: unknown table(s) {unknown}; allowed: "
+                              "['locate', 'name']")
+        return cls(LocateConfig.from_dict(d.get("locate", {})),
+                   NameConfig.from_dict(d.get("name", {})))
+
+
+@dataclass(frozen=True, eq=False)
+class Explanation:
+    """What ``lco explain`` found: which channels played the model's names, the stretch
+    flown, the evidence (where) and the naming (what)."""
+
+    model: str
+    bound: Mapping[str, str]
+    t_range_ns: tuple[int, int]
+    left_out_ns: tuple[tuple[int, int], ...]
+    evidence: Evidence
+    naming: Naming
+    elapsed_s: float
+
+    def to_dict(self) -> dict:
+        ev = self.evidence
+
+        def clean(v):
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
+        line = ev.line
+        return {
+            "model": self.model,
+            "bound": dict(self.bound),
+            "t_range_ns": list(self.t_range_ns),
+            "left_out_ns": [list(x) for x in self.left_out_ns],
+            "joint": ev.joint,
+            "verdict": self.naming.verdict,
+            "top": self.naming.top,
+            "pair": list(self.naming.pair),
+            "text": self.naming.text,
+            "hypotheses": [h.to_dict() for h in self.naming.hypotheses],
+            "findings": [{k: clean(v) for k, v in f.to_dict().items()} for f in ev.findings],
+            "windows": [{"t_start_ns": w.t_start_ns, "t_end_ns": w.t_end_ns,
+                         "moment_mean": clean(w.moment_mean), "load": w.load,
+                         "load_sigma": clean(w.load_sigma), "amplitude": clean(w.amplitude),
+                         "stiffness_ratio": w.fit.psi, "stiffness_ratio_se": clean(w.fit.psi_se),
+                         "loss_factor": w.fit.eta, "loss_factor_se": clean(w.fit.eta_se),
+                         "likelihood_ratio": 2 * (w.fit.nll_nominal - w.fit.nll)}
+                        for w in ev.windows],
+            "restoring_line": None if line is None else {
+                "nominal_stiffness": line.nominal_stiffness,
+                **{k: clean(getattr(line, k)) for k in (
+                    "split", "split_se", "offset", "offset_se", "slope_ratio",
+                    "slope_ratio_se", "cubic_ratio", "cubic_ratio_se", "central_slope_ratio",
+                    "central_slope_ratio_se", "vibration")}},
+            "model_modes_hz": list(ev.model_modes_hz),
+            "notes": list(ev.notes),
+            "elapsed_s": self.elapsed_s,
+        }
+
+    def summary(self) -> str:
+        n = self.naming
+        lines = [f"model {self.model!r}, joint {self.evidence.joint!r}, "
+                 f"{(self.t_range_ns[1] - self.t_range_ns[0]) / 1e9:.1f} s bound "
+                 f"({len(self.evidence.windows)} quiet windows) in {self.elapsed_s:.1f} s",
+                 f"verdict: {n.verdict}: {n.text}"]
+        for h in n.hypotheses:
+            params = ", ".join(f"{k} {v:.4g}" for k, v in h.parameters.items())
+            lines.append(f"  {h.mechanism:<24} score {h.score:6.1f}  {params}")
+            lines += [f"      for: {t}" for t in h.evidence_for]
+            lines += [f"      against: {t}" for t in h.evidence_against]
+        sig = [f for f in self.evidence.findings if f.significant]
+        lines.append(f"significant findings ({len(sig)} of {len(self.evidence.findings)}):")
+        lines += [f"  {f.source}.{f.quantity} at {f.where}: {f.value:.4g} (nominal "
+                  f"{f.nominal:.4g}, z {f.z:+.1f})" for f in sig]
+        lines += [f"note: {x}" for x in self.evidence.notes]
+        lines += [f"left out beyond a gap: {a / 1e9:.3f}-{b / 1e9:.3f} s"
+                  for a, b in self.left_out_ns]
+        return "\n".join(lines)
+
+
+def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegistry,
+            config: ExplainConfig | None = None,
+            progress: Callable[[int, int], None] | None = None) -> Explanation:
+    """Bind ``model`` to the recording, check it is stable there, locate where the
+    recording departs from it, and name the mechanism.
+
+    Raises the binding's errors (a channel the model names that the recording lacks, an
+    unstable model, invalid samples), each naming what is missing."""
+    cfg = config or ExplainConfig()
+    t0 = time.perf_counter()
+    drive = drive_from_blocks(model, blocks, registry)
+    check_stable(model, drive.schedule)
+    ev = locate(model, drive, cfg.locate, progress=progress)
+    naming = name_mechanisms(ev, cfg.name)
+    return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
+                       drive.left_out_ns, ev, naming, time.perf_counter() - t0)

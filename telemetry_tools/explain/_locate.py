@@ -1,0 +1,500 @@
+"""Locate: where a recording departs from the analyst's model, each finding with its size
+and significance (the detection step of Kerschen et al. 2006 and Noel & Kerschen 2017).
+
+Sources of evidence, each read on the model's joint (where a freeplay, a friction or a
+cubic spring would sit):
+
+* the static restoring-force line (:mod:`._restoring`): slow averages of the measured
+  joint moment against the measured relative displacement, on the loaded sides and across
+  the unloaded band;
+* windowed spectral-likelihood fits (:mod:`._whittle`) of the joint's stiffness and loss
+  factor in quiet flight, grouped by static load (unloaded against loaded) and by
+  vibration amplitude;
+* the residual spectrum: the measured auto-spectra over the fitted ones, averaged over
+  the windows, whose peaks away from the model's modes are a mode the model lacks.
+
+Pure: arrays in (a :class:`~telemetry_tools.explain.ModelDrive`), frozen results out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..errors import ConfigError, ValidationError
+from ._drive import ModelDrive
+from ._model import Joint, LinearModel
+from ._restoring import LoadLine, RestoringLine, load_line, restoring_line
+from ._whittle import WindowFit, fit_window, joint_matrices
+
+__all__ = ["LocateConfig", "Finding", "WindowEvidence", "Evidence", "locate",
+           "joint_measurements"]
+
+
+@dataclass(frozen=True)
+class LocateConfig:
+    """Settings of :func:`locate` (``from_dict`` rejects unknown keys).
+
+    window_s : length of a spectral window.
+    segment_s : Welch segment within a window (its frequency resolution is 1/segment_s).
+    band_hz : frequencies fitted; ``None``: from half the model's lowest mode to twice its
+        highest, within 0.4 of the sample rate.
+    average_s : length of a slow average of the static line.
+    margin : loaded when the moment stands this many vibration rms from the band centre.
+    settle_s : quiet flight starts this long after a command input last moved.
+    z_significant : a finding's z-score to be significant.
+    """
+
+    window_s: float = 4.0
+    segment_s: float = 1.0
+    band_hz: tuple[float, float] | None = None
+    average_s: float = 0.1
+    margin: float = 3.0
+    settle_s: float = 1.0
+    z_significant: float = 5.0
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "LocateConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(f"[locate]: unknown key(s) {unknown}; allowed: {sorted(known)}")
+        d = dict(d)
+        if d.get("band_hz") is not None:
+            d["band_hz"] = tuple(float(x) for x in d["band_hz"])
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One departure of the recording from the model (or its absence): ``quantity`` of
+    ``source`` at ``where``, measured ``value`` against the model's ``nominal``, standard
+    error ``se``, ``z = (value - nominal) / se``, in ``unit``; ``text`` says it in words."""
+
+    source: str
+    quantity: str
+    where: str
+    value: float
+    nominal: float
+    se: float
+    unit: str
+    z: float
+    significant: bool
+    text: str
+
+    def to_dict(self) -> dict:
+        return {k.name: getattr(self, k.name) for k in fields(self)}
+
+
+@dataclass(frozen=True)
+class WindowEvidence:
+    """A quiet window's static state and its spectral fit: the mean joint moment, the
+    closest its slow averages come to the band centre in vibration rms (``load_sigma``),
+    ``load`` one of "unloaded" (within 2: the window touches the band), "transition",
+    "loaded" (beyond the margin); the joint displacement's vibration rms
+    (``amplitude``); the schedule at its middle."""
+
+    t_start_ns: int
+    t_end_ns: int
+    moment_mean: float
+    load_sigma: float
+    load: str
+    amplitude: float
+    schedule: Mapping[str, float]
+    fit: WindowFit
+
+
+@dataclass(frozen=True, eq=False)
+class Evidence:
+    """What :func:`locate` found: the static line (None when no output measures the
+    joint's displacement and moment), the windows, the findings, the residual spectrum
+    (``residual_f_hz``, ``residual_ratio`` per fitted output, averaged over windows), the
+    model's modal frequencies over the flight, and notes on what could not be read."""
+
+    model: str
+    joint: str
+    line: RestoringLine | None
+    windows: tuple[WindowEvidence, ...]
+    findings: tuple[Finding, ...]
+    residual_f_hz: np.ndarray
+    residual_ratio: np.ndarray
+    residual_outputs: tuple[str, ...]
+    model_modes_hz: tuple[float, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    gauge_line: LoadLine | None = None  # measured moment against the predicted static one
+    displacement_line: LoadLine | None = None  # K x measured displacement against it
+
+    def finding(self, source: str, quantity: str) -> Finding | None:
+        return next((f for f in self.findings if f.source == source
+                     and f.quantity == quantity), None)
+
+
+def joint_measurements(model: LinearModel, drive: ModelDrive, joint: Joint
+                       ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """The joint's relative displacement and moment as measured, or None for one no
+    output measures, with a note saying why.
+
+    The displacement needs an output whose state row is a multiple of the joint's
+    displacement row (a surface-position sensor); the moment an output that reads the
+    joint's moment (its ``output_feedback``) and whose state row is that moment's nominal
+    ``K d`` (a strain gauge in the load path)."""
+    p = {k: float(np.mean(v)) for k, v in drive.schedule.items()}
+    C, D = model.C.at(p), model.D.at(p)
+    disp = joint.displacement
+    d_in = joint.displacement_input if joint.displacement_input is not None \
+        else np.zeros(len(model.inputs))
+    d = m = None
+    notes = []
+    scale = np.linalg.norm(disp)
+    for k, row in enumerate(C):
+        if joint.output_feedback[k] != 0:
+            continue  # a gauge reads K d too: it is the moment, not the displacement
+        a = float(row @ disp) / scale**2
+        if a != 0 and np.allclose(row, a * disp, rtol=0, atol=1e-9 * abs(a) * scale):
+            d = (drive.measured[:, k] - drive.u @ D[k]) / a + drive.u @ d_in
+            break
+    if d is None:
+        notes.append(f"no output measures joint {joint.name!r}'s displacement (a position "
+                     "sensor whose row is a multiple of the joint's): no static line")
+    k_m = int(np.argmax(np.abs(joint.output_feedback))) if joint.output_feedback.size else -1
+    if k_m >= 0 and joint.output_feedback[k_m] != 0:
+        g = joint.output_feedback[k_m]
+        if np.allclose(C[k_m], g * joint.stiffness * disp, rtol=0,
+                       atol=1e-9 * abs(g * joint.stiffness) * scale):
+            m = drive.measured[:, k_m] / g
+        else:
+            notes.append(f"output {model.outputs[k_m].name!r} reads joint {joint.name!r}'s "
+                         "moment but its state row is not that moment's K d: no static line")
+    else:
+        notes.append(f"no output reads joint {joint.name!r}'s moment (a strain gauge): no "
+                     "static line")
+    return d, m, "; ".join(notes)
+
+
+def _quiet(model: LinearModel, drive: ModelDrive, joint: Joint, rate_hz: float,
+           settle_s: float) -> np.ndarray:
+    """Samples of quiet flight: no command input (one that moves the joint relative to
+    the structure, or bound to the excitation role) has moved within ``settle_s``."""
+    cmd = [k for k, i in enumerate(model.inputs) if i.measured and i.value is None and (
+        any(c == "role:excitation" for c in i.channels)
+        or (joint.displacement_input is not None and joint.displacement_input[k] != 0))]
+    n = drive.t_ns.size
+    moving = np.zeros(n, bool)
+    for k in cmd:
+        x = drive.u[:, k]
+        ref = np.median(x)
+        tol = 1e-9 * max(float(np.max(np.abs(x))), 1e-300)
+        moving |= np.abs(x - ref) > tol
+    if not moving.any():
+        return ~moving
+    w = max(int(round(settle_s * rate_hz)), 1)
+    # dilate by settle_s on both sides (a transient rings after, a filter leads before)
+    c = np.cumsum(np.concatenate([[0], moving.astype(np.int64)]))
+    lo = np.clip(np.arange(n) - w, 0, n)
+    hi = np.clip(np.arange(n) + w + 1, 0, n)
+    return (c[hi] - c[lo]) == 0
+
+
+def _predicted_static_moment(model: LinearModel, drive: ModelDrive, joint: Joint,
+                             rate_hz: float, quiet: np.ndarray, average_s: float
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """The joint moment the model predicts at rest under each quiet slow average's
+    measured inputs (the static hinge moment balanced by the joint and the aerodynamic
+    stiffness), and which averages those are."""
+    n_a = max(int(round(average_s * rate_hz)), 1)
+    k = drive.t_ns.size // n_a
+    keep = np.flatnonzero(quiet[: k * n_a].reshape(k, n_a).all(axis=1))
+    U = drive.u[: k * n_a].reshape(k, n_a, -1).mean(axis=1)[keep]
+    P = {name: np.asarray(v, float)[: k * n_a].reshape(k, n_a).mean(axis=1)[keep]
+         for name, v in drive.schedule.items()}
+    d_in = joint.displacement_input if joint.displacement_input is not None else 0.0
+    out = np.empty(keep.size)
+    last = None
+    for i in range(keep.size):
+        p = {name: float(v[i]) for name, v in P.items()}
+        key = tuple(round(v, 6) for v in p.values())
+        if key != last:  # the matrices change slowly: rebuilt when the schedule moves
+            A, B = model.matrices(p)[:2]
+            last = key
+        x = np.linalg.lstsq(A, -(B @ U[i]), rcond=None)[0]
+        out[i] = joint.stiffness * (joint.displacement @ x + np.dot(d_in, U[i]))
+    return out, keep
+
+
+def _band(model: LinearModel, p: Mapping[str, float], rate_hz: float) -> tuple[float, float]:
+    w = np.linalg.eigvals(joint_matrices(model, p)[0])
+    f = np.abs(w[w.imag > 1e-6].imag) / (2 * np.pi)
+    if f.size == 0:
+        raise ValidationError(f"model {model.name!r} has no oscillatory mode: nothing for a "
+                              "spectral fit to compare")
+    return max(0.5 * float(f.min()), 0.5), min(2.0 * float(f.max()), 0.4 * rate_hz)
+
+
+def _mean_se(x: np.ndarray) -> tuple[float, float]:
+    """Mean and its standard error from the scatter of windows (each window's own error
+    bar from the likelihood is optimistic: it leaves out model error)."""
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    if x.size == 1:
+        return float(x[0]), float("inf")
+    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
+
+
+def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = None,
+           joint: str | None = None,
+           progress: Callable[[int, int], None] | None = None) -> Evidence:
+    """Where ``drive`` (a recording on the model's terms) departs from ``model`` at its
+    joint ``joint`` (the first joint by default). ``progress(done, total)`` is called after
+    each spectral window."""
+    cfg = config or LocateConfig()
+    if not model.joints:
+        raise ValidationError(f"model {model.name!r} ({model.source}) has no [[joints]]: "
+                              "name where a mechanism could sit (docs/model_format.md)")
+    j = model.joints[0] if joint is None else next(
+        (x for x in model.joints if x.name == joint), None)
+    if j is None:
+        raise ValidationError(f"model {model.name!r} has no joint {joint!r}; its joints are "
+                              f"{[x.name for x in model.joints]}")
+    t = drive.t_ns
+    if t.size < 2:
+        raise ValidationError("the recording's bound stretch has fewer than two samples")
+    rate = 1e9 / float(np.mean(np.diff(t)))
+    notes: list[str] = []
+    quiet = _quiet(model, drive, j, rate, cfg.settle_s)
+    d, m, note = joint_measurements(model, drive, j)
+    if note:
+        notes.append(note)
+    line = None
+    if d is not None and m is not None:
+        line = restoring_line(d, m, j.stiffness, rate, quiet=quiet, average_s=cfg.average_s,
+                              margin=cfg.margin)
+    centre = line.offset if line is not None and math.isfinite(line.offset) else 0.0
+    gauge_line = disp_line = None
+    if m is not None or d is not None:
+        x_pred, idx_avg = _predicted_static_moment(model, drive, j, rate, quiet, cfg.average_s)
+        n_a = max(int(round(cfg.average_s * rate)), 1)
+
+        def avg(v):
+            k = v.size // n_a
+            return v[: k * n_a].reshape(k, n_a).mean(axis=1)[idx_avg]
+
+        if m is not None:
+            gauge_line = load_line("measured moment", x_pred, avg(m))
+        if d is not None:
+            disp_line = load_line("K x measured displacement", x_pred, j.stiffness * avg(d))
+
+    # -- spectral windows ---------------------------------------------------------------
+    n_w = int(round(cfg.window_s * rate))
+    nperseg = int(round(cfg.segment_s * rate))
+    starts = [a for a in range(0, t.size - n_w + 1, n_w) if quiet[a:a + n_w].all()]
+    if not starts:
+        notes.append("no quiet window (a command input moves throughout): spectral fits "
+                     "on every window")
+        starts = list(range(0, t.size - n_w + 1, n_w))
+    outs = [k for k, o in enumerate(model.outputs)]
+    windows: list[WindowEvidence] = []
+    from scipy import signal
+
+    # one band for the flight (the residual spectrum averages the windows bin by bin)
+    band = cfg.band_hz or _band(model, {k: float(np.median(v)) for k, v in
+                                        drive.schedule.items()}, rate)
+    sos = signal.butter(2, band[0], "highpass", fs=rate, output="sos")
+    for i, a in enumerate(starts):
+        sl = slice(a, a + n_w)
+        p = {k: float(np.mean(v[sl])) for k, v in drive.schedule.items()}
+        fit = fit_window(model, p, drive.measured[sl], rate, j.name, band, outs,
+                         nperseg=nperseg, t_range_ns=(int(t[a]), int(t[a + n_w - 1])))
+        if m is not None:
+            mm = float(np.mean(m[sl]))
+            vib = float(np.std(signal.sosfiltfilt(sos, m[sl])))
+            # the closest the slow moment comes to the band's centre, in vibration rms: a
+            # window that touches the band holds the unloaded surface for part of it
+            n_a = max(int(round(cfg.average_s * rate)), 1)
+            slow = m[sl][: n_w // n_a * n_a].reshape(-1, n_a).mean(axis=1)
+            ls = float(np.min(np.abs(slow - centre))) / max(vib, 1e-300)
+        else:
+            mm, ls = float("nan"), float("nan")
+        load = ("unloaded" if ls < 2.0 else "loaded" if ls > cfg.margin else "transition") \
+            if math.isfinite(ls) else "unknown"
+        amp = float(np.std(signal.sosfiltfilt(sos, d[sl]))) if d is not None else float("nan")
+        windows.append(WindowEvidence(int(t[a]), int(t[a + n_w - 1]), mm, ls, load, amp, p,
+                                      fit))
+        if progress is not None:
+            progress(i + 1, len(starts))
+
+    findings = _findings(line, windows, cfg, j)
+    findings += _load_findings(gauge_line, disp_line, cfg, j)
+    f_res, ratio = _residual(windows)
+    modes = _modes(model, drive)
+    findings += _residual_findings(f_res, ratio, windows, modes, model, outs, cfg)
+    return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
+                    tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
+                    gauge_line, disp_line)
+
+
+def _finding(source, quantity, where, value, nominal, se, unit, cfg, text) -> Finding:
+    z = (value - nominal) / se if se and math.isfinite(se) and se > 0 else 0.0
+    ok = math.isfinite(z) and abs(z) >= cfg.z_significant
+    return Finding(source, quantity, where, float(value), float(nominal), float(se), unit,
+                   float(z), bool(ok), text)
+
+
+def _findings(line: RestoringLine | None, windows: list[WindowEvidence], cfg: LocateConfig,
+              j: Joint) -> list[Finding]:
+    out: list[Finding] = []
+    mu = j.moment_unit
+    if line is not None and math.isfinite(line.split):
+        K = line.nominal_stiffness
+        out.append(_finding(
+            "restoring_line", "split", f"joint {j.name}, loaded sides", line.split, 0.0,
+            line.split_se, mu, cfg,
+            f"the loaded lines of the moment against the displacement stand "
+            f"{line.split:+.3g} {mu} apart (negative side's intercept minus positive "
+            f"side's; a gap of +-{math.degrees(line.split / (2 * K)) if K else 0:.3g} deg at "
+            f"the nominal stiffness)"))
+        out.append(_finding(
+            "restoring_line", "offset", f"joint {j.name}, loaded sides", line.offset, 0.0,
+            line.offset_se, mu, cfg,
+            f"the loaded lines' mean intercept is {line.offset:+.3g} {mu}"))
+        out.append(_finding(
+            "restoring_line", "slope", f"joint {j.name}, loaded sides", line.slope_ratio, 1.0,
+            line.slope_ratio_se, "of nominal", cfg,
+            f"the loaded slope is {line.slope_ratio:.4g} of the nominal stiffness"))
+        out.append(_finding(
+            "restoring_line", "cubic", f"joint {j.name}, loaded sides", line.cubic_ratio, 0.0,
+            line.cubic_ratio_se, f"of nominal per {j.displacement_unit}^2", cfg,
+            f"the loaded lines bend by a cubic term {line.cubic_ratio:+.3g} K per "
+            f"{j.displacement_unit}^2"))
+    if line is not None and math.isfinite(line.central_slope_ratio):
+        out.append(_finding(
+            "restoring_line", "central_slope", f"joint {j.name}, unloaded band",
+            line.central_slope_ratio, 1.0, line.central_slope_ratio_se, "of nominal", cfg,
+            f"across the unloaded band the slope is {line.central_slope_ratio:.3g} of the "
+            "nominal stiffness"))
+    fits = [w for w in windows]
+    if fits:
+        loaded = [w for w in fits if w.load == "loaded"]
+        unloaded = [w for w in fits if w.load == "unloaded"]
+        ref = loaded or fits
+        psi_l, psi_l_se = _mean_se([w.fit.psi for w in ref])
+        eta_l, eta_l_se = _mean_se([w.fit.eta for w in ref])
+        out.append(_finding(
+            "joint_spectra", "stiffness_loaded", f"joint {j.name}, {len(ref)} loaded windows",
+            psi_l, 1.0, psi_l_se, "of nominal", cfg,
+            f"loaded, the joint's dynamic stiffness is {psi_l:.3g} of nominal"))
+        out.append(_finding(
+            "joint_spectra", "loss_factor_loaded", f"joint {j.name}, {len(ref)} loaded windows",
+            eta_l, 0.0, eta_l_se, "loss factor", cfg,
+            f"loaded, the joint's added loss factor is {eta_l:+.3g}"))
+        if unloaded and loaded:
+            psi_u = np.array([w.fit.psi for w in unloaded])
+            eta_u = np.array([w.fit.eta for w in unloaded])
+            # each unloaded window against the loaded windows' scatter: the smallest
+            # stiffness is the band's (a window only partly in the band reads between)
+            sd_psi = max(float(np.std([w.fit.psi for w in loaded], ddof=1))
+                         if len(loaded) > 1 else 0.0,
+                         float(np.median([w.fit.psi_se for w in loaded])))
+            sd_eta = max(float(np.std([w.fit.eta for w in loaded], ddof=1))
+                         if len(loaded) > 1 else 0.0,
+                         float(np.median([w.fit.eta_se for w in loaded])))
+            k = int(np.argmin(psi_u))
+            out.append(_finding(
+                "joint_spectra", "stiffness_unloaded",
+                f"joint {j.name}, unloaded window at {unloaded[k].t_start_ns / 1e9:.1f} s",
+                float(psi_u[k]) / psi_l, 1.0, sd_psi / psi_l, "of loaded", cfg,
+                f"unloaded, the joint's dynamic stiffness falls to {psi_u[k] / psi_l:.3g} of "
+                f"its loaded value ({len(unloaded)} unloaded windows, lowest at "
+                f"{unloaded[k].t_start_ns / 1e9:.1f} s)"))
+            out.append(_finding(
+                "joint_spectra", "loss_factor_unloaded",
+                f"joint {j.name}, unloaded window at {unloaded[k].t_start_ns / 1e9:.1f} s",
+                float(eta_u[k]), eta_l, sd_eta, "loss factor", cfg,
+                f"unloaded, the joint's added loss factor is {eta_u[k]:+.3g} (loaded "
+                f"{eta_l:+.3g})"))
+        if len(loaded) >= 4:
+            amp = np.log([max(w.amplitude, 1e-300) for w in loaded])
+            if np.ptp(amp) > 0.3:  # amplitudes at least 35 % apart
+                X = np.column_stack([np.ones(amp.size), amp - amp.mean()])
+                for q, vals in (("stiffness_vs_amplitude", [w.fit.psi for w in loaded]),
+                                ("loss_factor_vs_amplitude", [w.fit.eta for w in loaded])):
+                    y = np.asarray(vals)
+                    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+                    res = y - X @ coef
+                    s2 = float(res @ res) / max(y.size - 2, 1)
+                    se = math.sqrt(s2 / float(np.sum((amp - amp.mean()) ** 2)))
+                    out.append(_finding(
+                        "joint_spectra", q, f"joint {j.name}, {len(loaded)} loaded windows",
+                        float(coef[1]), 0.0, se, "per e-fold of amplitude", cfg,
+                        f"loaded, the joint's {q.split('_vs_')[0].replace('_', ' ')} changes "
+                        f"by {coef[1]:+.3g} per e-fold of vibration amplitude"))
+    return out
+
+
+def _load_findings(gauge: LoadLine | None, disp: LoadLine | None, cfg: LocateConfig,
+                   j: Joint) -> list[Finding]:
+    """The measured moment and the measured displacement (times K) against the moment
+    the model predicts at rest: a gauge error bends or moves the first alone, a
+    structural one (a gap, a cubic spring) the second alone, an error of the static hinge
+    moment's coefficients tilts or moves both alike."""
+    out = []
+    mu = j.moment_unit
+    for src, ln in (("gauge_vs_model", gauge), ("displacement_vs_model", disp)):
+        if ln is None:
+            continue
+        what = ln.what
+        out.append(_finding(src, "slope", f"joint {j.name}, quiet flight", ln.slope, 1.0,
+                            ln.slope_se, "of predicted", cfg,
+                            f"the {what} runs at {ln.slope:.4g} of the predicted static moment"))
+        out.append(_finding(src, "intercept", f"joint {j.name}, quiet flight", ln.intercept,
+                            0.0, ln.intercept_se, mu, cfg,
+                            f"the {what} reads {ln.intercept:+.3g} {mu} where the model "
+                            "predicts none"))
+        out.append(_finding(src, "bend", f"joint {j.name}, quiet flight", ln.bend, 0.0,
+                            ln.bend_se, "slope change at the largest load", cfg,
+                            f"the {what} against the predicted moment bends: its slope "
+                            f"{100 * ln.bend:+.2g} % at the largest load"))
+    return out
+
+
+def _residual(windows: list[WindowEvidence]) -> tuple[np.ndarray, np.ndarray]:
+    fits = [w.fit for w in windows if w.fit.ratio is not None]
+    if not fits:
+        return np.zeros(0), np.zeros((0, 0))
+    f = fits[0].f_hz
+    same = [x for x in fits if x.f_hz.shape == f.shape and np.allclose(x.f_hz, f)]
+    return f, np.mean([x.ratio for x in same], axis=0)
+
+
+def _modes(model: LinearModel, drive: ModelDrive) -> tuple[float, ...]:
+    """The model's modal frequencies (Hz) at the flight's median condition."""
+    p = {k: float(np.median(v)) for k, v in drive.schedule.items()}
+    w = np.linalg.eigvals(joint_matrices(model, p)[0])
+    return tuple(sorted(float(x) for x in np.abs(w[w.imag > 1e-6].imag) / (2 * np.pi)))
+
+
+def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Finding]:
+    """The largest peak of the residual spectrum over all outputs, as a finding: the
+    measured auto-spectrum over the fitted one, averaged over windows (each ratio has mean
+    1 and variance 1 / segments where the model is right)."""
+    if f.size == 0:
+        return []
+    n_avg = sum(w.fit.n_segments for w in windows)
+    se = 1.0 / math.sqrt(max(n_avg, 1))
+    # a peak is a run of bins: smooth over three bins (the taper's width)
+    k3 = np.ones(3) / 3
+    sm = np.column_stack([np.convolve(ratio[:, i], k3, mode="same") for i in
+                          range(ratio.shape[1])])
+    i_f, i_o = np.unravel_index(int(np.argmax(sm[1:-1])), sm[1:-1].shape)
+    i_f += 1
+    f_pk = float(f[i_f])
+    near = min((abs(f_pk - fm) / fm for fm in modes), default=float("inf"))
+    name = model.outputs[outs[i_o]].name
+    return [_finding("residual_spectrum", "peak", f"{name}, {f_pk:.2f} Hz",
+                     float(sm[i_f, i_o]), 1.0, se / math.sqrt(3), "of fitted", cfg,
+                     f"the largest excess of measured over fitted spectrum: {sm[i_f, i_o]:.3g}x "
+                     f"at {f_pk:.2f} Hz in {name} ({100 * near:.0f} % from the nearest "
+                     f"modelled mode)")]

@@ -1,0 +1,151 @@
+"""``lco explain`` end to end on simulator flights with a concealed effect (in-family: the
+simulator made both the recording and, by export, the analyst's model).
+
+Each flight is the first test point of ``ht_clearance_lco_free`` (a wind-up turn through
+zero hinge moment, a sweep, turbulence) with one effect added to the truth; the model is
+the scenario's linear part with a perfect gauge. The effect is concealed: no oscillation
+of the surface above 0.05 deg.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from simulator.elements import CubicStiffness
+from simulator.export import export_linear_model
+from simulator.run import FlightSimulator
+from simulator.scenario import load_scenario
+from telemetry_tools.explain import ExplainConfig, explain
+
+
+def _flight(kind: str, size: float):
+    s = load_scenario("ht_clearance_lco_free")
+    clean_gauge = replace(s.strain_gauge, offset_nm=0.0, nonlinearity_nm=0.0, gain_error=0.0)
+    s = replace(s, test_points=s.test_points[:1], strain_gauge=clean_gauge)
+    model = export_linear_model(s)
+    K = s.structure.hinge_stiffness_nm_per_rad()
+    els = []
+    for e in s.elements:
+        if type(e).__name__ == "Freeplay":
+            els.append(replace(e, half_width_rad=math.radians(size), enabled=kind == "freeplay"))
+        elif type(e).__name__ == "LuGreFriction":
+            els.append(replace(e, enabled=kind == "friction", fc=size, fs=1.5 * size))
+        else:
+            els.append(e)
+    if kind == "cubic":
+        hinge = s.structure.dof_names[s.structure.hinge_dof]
+        els.append(CubicStiffness(hinge, "command", K, size * K))
+    gauge = replace(clean_gauge, offset_nm=size if kind == "bias" else 0.0,
+                    nonlinearity_nm=size if kind == "gauge" else 0.0,
+                    nonlinearity_width_nm=40.0)
+    s = replace(s, elements=tuple(els), strain_gauge=gauge)
+    sim = FlightSimulator(s)
+    blocks = sim.run()
+    # Concealed: no oscillation above 0.05 deg. (The truth record's own criterion, an
+    # envelope above half the freeplay, counts the random response of a 0.02 deg gap.)
+    assert all(x["amplitude_deg"] < 0.05 for x in sim.truth.lco_intervals)
+    return model, blocks, sim
+
+
+@pytest.fixture(scope="module")
+def control():
+    model, blocks, sim = _flight("none", 0.0)
+    return model, blocks, sim, explain(model, blocks, sim.registry)
+
+
+def test_a_flight_as_modelled_has_no_missing_physics(control):
+    model, blocks, sim, r = control
+    assert r.naming.verdict == "none", r.summary()
+    # the ground run before the recording gap is left out, and said so
+    assert r.left_out_ns and r.t_range_ns[0] == sim.t_flight0_ns
+    doc = json.loads(json.dumps(r.to_dict()))  # JSON-able, no NaN
+    assert doc["verdict"] == "none" and doc["windows"]
+
+
+def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
+    model, blocks, sim = _flight("freeplay", 0.02)
+    r = explain(model, blocks, sim.registry)
+    assert r.naming.top == "freeplay", r.summary()
+    hw = r.naming.hypotheses[0].parameters["half_width_deg"]
+    assert hw == pytest.approx(0.02, rel=0.2)
+    assert "freeplay" in r.naming.text and "0.02" in r.naming.text
+
+
+def test_a_gauge_bias_is_named_and_read(control):
+    model, blocks, sim = _flight("bias", 25.0)
+    r = explain(model, blocks, sim.registry)
+    assert r.naming.top == "gauge_bias", r.summary()
+    assert r.naming.hypotheses[0].parameters["bias"] == pytest.approx(25.0, rel=0.2)
+
+
+def test_a_gauge_near_zero_nonlinearity_is_an_output_map_error(control):
+    model, blocks, sim = _flight("gauge", 15.0)
+    r = explain(model, blocks, sim.registry)
+    assert r.naming.top == "gauge_nonlinearity", r.summary()
+
+
+def test_a_cubic_hardening_spring_is_named(control):
+    # k3 = 300 K per rad^2: the slope K + 3 k3 d^2 is 14 % up at the flight's 0.7 deg
+    model, blocks, sim = _flight("cubic", 300.0)
+    r = explain(model, blocks, sim.registry)
+    assert r.naming.top == "cubic_hardening", r.summary()
+    ratio = r.naming.hypotheses[0].parameters["k_cubic"] / model.joints[0].stiffness
+    assert ratio == pytest.approx(300.0, rel=0.25)
+
+
+def test_explain_config_refuses_unknown_keys():
+    from telemetry_tools.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['windows_s'\]"):
+        ExplainConfig.from_dict({"locate": {"windows_s": 3.0}})
+    with pytest.raises(ConfigError, match=r"unknown table\(s\) \['model'\]"):
+        ExplainConfig.from_dict({"model": {}})
+
+
+def test_lco_explain_reads_a_recording_and_names_what_is_missing(control, tmp_path, capsys):
+    """The CLI on a recorded flight, with the scenario as the model (form 1), and the bad
+    inputs of the issue: a channel the recording lacks, an unstable model, a recording
+    without the inputs the model needs. Each is one line naming what is missing."""
+    from telemetry_tools.cli import main
+    from telemetry_tools.explain import model_document, parse_model, save_model
+    from telemetry_tools.mcap_io import write_recording
+
+    model, blocks, sim, _ = control
+    rec = tmp_path / "flight.mcap"
+    write_recording(rec, blocks, registry=sim.registry, metadata=sim.metadata)
+    assert main(["explain", str(rec), "--model", "ht_clearance_lco_free", "--json",
+                 "-o", str(tmp_path / "report")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["verdict"] == "none" and doc["recording"] == str(rec)
+    assert json.loads((tmp_path / "report" / "explain.json").read_text())["verdict"] == "none"
+
+    bad = model_document(model)
+    bad["outputs"][0]["channel"] = "HM_NOT_RECORDED"
+    save_model(parse_model(bad), tmp_path / "missing.toml")
+    assert main(["explain", str(rec), "--model", str(tmp_path / "missing.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "HM_NOT_RECORDED" in err and "The recording has" in err
+
+    unstable = model_document(model)
+    A = np.array(unstable["matrices"]["A"]["const"])
+    A[:2, :2] += 50.0 * np.eye(2)  # negative damping on both modes
+    unstable["matrices"]["A"]["const"] = A.tolist()
+    save_model(parse_model(unstable), tmp_path / "unstable.toml")
+    assert main(["explain", str(rec), "--model", str(tmp_path / "unstable.toml")]) == 2
+    assert "is unstable at" in capsys.readouterr().err
+
+    no_cmd = [b for b in blocks if "excitation_cmd_deg" not in b.channels]
+    reg = sim.registry.__class__()
+    for spec in sim.registry:
+        if spec.name not in sim.fast_channels:
+            reg.register(spec)
+    rec2 = tmp_path / "no_fast.mcap"
+    write_recording(rec2, no_cmd, registry=reg, metadata=sim.metadata)
+    assert main(["explain", str(rec2), "--model", "ht_clearance_lco_free"]) == 2
+    err = capsys.readouterr().err
+    assert "input 'command': role:excitation" in err and "hinge_moment_nm" in err
