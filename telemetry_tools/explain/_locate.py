@@ -95,7 +95,7 @@ class WindowEvidence:
     closest its slow averages come to the band centre in vibration rms (``load_sigma``),
     ``load`` one of "unloaded" (within 2: the window touches the band), "transition",
     "loaded" (beyond the margin); the joint displacement's vibration rms
-    (``amplitude``); the schedule at its middle."""
+    (``amplitude``) and its rate's (``rate_amplitude``); the schedule's window means."""
 
     t_start_ns: int
     t_end_ns: int
@@ -105,6 +105,7 @@ class WindowEvidence:
     amplitude: float
     schedule: Mapping[str, float]
     fit: WindowFit
+    rate_amplitude: float = float("nan")  # the displacement rate's vibration rms
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,6 +304,9 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     band = cfg.band_hz or _band(model, {k: float(np.median(v)) for k, v in
                                         drive.schedule.items()}, rate)
     sos = signal.butter(2, band[0], "highpass", fs=rate, output="sos")
+    # the rate within the fitted band (a differentiated position sensor's noise is white
+    # up to half the sample rate and would swamp it)
+    sos_bp = signal.butter(2, band, "bandpass", fs=rate, output="sos")
     for i, a in enumerate(starts):
         sl = slice(a, a + n_w)
         p = {k: float(np.mean(v[sl])) for k, v in drive.schedule.items()}
@@ -320,9 +324,14 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
             mm, ls = float("nan"), float("nan")
         load = ("unloaded" if ls < 2.0 else "loaded" if ls > cfg.margin else "transition") \
             if math.isfinite(ls) else "unknown"
-        amp = float(np.std(signal.sosfiltfilt(sos, d[sl]))) if d is not None else float("nan")
+        if d is not None:
+            hp = signal.sosfiltfilt(sos, d[sl])
+            bp = signal.sosfiltfilt(sos_bp, d[sl])
+            amp, amp_rate = float(np.std(hp)), float(np.std(np.gradient(bp) * rate))
+        else:
+            amp = amp_rate = float("nan")
         windows.append(WindowEvidence(int(t[a]), int(t[a + n_w - 1]), mm, ls, load, amp, p,
-                                      fit))
+                                      fit, amp_rate))
         if progress is not None:
             progress(i + 1, len(starts))
 

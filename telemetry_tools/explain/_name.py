@@ -205,12 +205,15 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
     friction_ok = damped or (stiff and amp_dep)
     fr_params: dict[str, float] = {}
     if friction_ok and line is not None:
-        # equivalent linearisation of Coulomb friction under a Gaussian vibration of rms
-        # sigma_d: added loss factor eta = F_c sqrt(2 / pi) / (K sigma_d)
-        amps = [w.amplitude for w in ev.windows if w.load == "loaded"] or \
-            [w.amplitude for w in ev.windows]
-        sd = float(np.median(amps))
-        fr_params["coulomb_moment"] = float(eta_l.value * K * sd * math.sqrt(math.pi / 2))
+        # The equivalent linearisation of Coulomb friction under a Gaussian relative
+        # velocity of rms sigma_v (Caughey 1963; Roberts & Spanos 1990, ch. 5) is a
+        # viscous damping c = F_c sqrt(2 / pi) / sigma_v; the fitted loss factor eta at
+        # the joint's mode is that c times omega_j / K.
+        loaded = [w for w in ev.windows if w.load == "loaded"] or list(ev.windows)
+        fc = [w.fit.eta * K / (2 * math.pi * w.fit.joint_mode_hz) * w.rate_amplitude
+              * math.sqrt(math.pi / 2) for w in loaded if math.isfinite(w.rate_amplitude)]
+        if fc:
+            fr_params["coulomb_moment"] = float(np.median(fc))
 
     if freeplay_ok and friction_ok:
         hyps.append(Hypothesis(
