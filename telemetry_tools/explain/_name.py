@@ -68,7 +68,7 @@ class NameConfig:
     min_gap_deg: float = 0.003
     soft_band: float = 0.7
     bias_fraction: float = 0.01
-    min_bend: float = 0.03
+    min_bend: float = 0.01
     min_loss_factor: float = 0.03
     min_stiffening: float = 0.10
     nonlinearity_fraction: float = 0.002
@@ -182,8 +182,13 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
     if split is not None and not parted:
         fp_against.append(f"the loaded lines are not parted beyond +-{cfg.min_gap_deg:g} deg "
                           f"({split.value:+.3g} +- {split.se:.2g} {split.unit})")
+    if parted and not (soft_static or soft_dyn):
+        fp_against.append("the unloaded band is not measured soft (too few averages in it, "
+                          "or a friction holding the surface there)")
     fp_score = _sig(split) * parted + _sig(central) * soft_static + _sig(psi_u) * soft_dyn
-    freeplay_ok = parted and (soft_static or soft_dyn)
+    # Only a gap parts the loaded lines this way (a gauge's nonlinearity parts them the
+    # other way): the parting alone names it; the soft band, when measured, supports it.
+    freeplay_ok = parted
     fp_params: dict[str, float] = {}
     if freeplay_ok:
         fp_params["half_width_deg"] = gap_deg
@@ -241,6 +246,7 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
             kind = "cubic_hardening" if bend > 0 else "cubic_softening"
             hyps.append(Hypothesis(
                 kind, _sig(cubic), {"k_cubic": float(cubic.value * K),
+                                    "k_cubic_ratio": float(cubic.value),
                                     "slope_change_at_max": float(bend)},
                 (cubic.text + f" (the slope {100 * bend:+.1f} % at the largest displacement)",),
                 (), f"{kind.replace('_', ' ')} at joint {ev.joint}: {cubic.text}"))

@@ -209,39 +209,83 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
         return float(nseg * np.sum(np.log(S) + pa / S))
 
     n_out = len(outs)
-    start = np.zeros(3 + n_out)
-    # nominal joint: only the nuisance scales free
-    def nll_nom(th):
-        return nll(np.concatenate([[0.0, 0.0], th]))
 
-    r0 = optimize.minimize(nll_nom, np.zeros(1 + n_out), method="L-BFGS-B",
-                           bounds=[(-3, 3)] + [(-5, 8)] * n_out)
-    start[2:] = r0.x
+    def nuisance(R: np.ndarray) -> tuple[float, np.ndarray]:
+        """The best turbulence and noise scales for response spectra ``R``: the noise
+        scale of each output is a one-dimensional problem once the turbulence scale is
+        set, so both are found by bounded scalar searches (well conditioned, unlike a
+        joint quasi-Newton step on this sharply peaked likelihood)."""
+        def per_output(log_g: float, i: int) -> tuple[float, float]:
+            Ri, Fi, Pi = R[:, i] * np.exp(2 * log_g), floor[i], pa[:, i]
+
+            def f(log_n):
+                Si = Ri + Fi * np.exp(2 * log_n)
+                return float(np.sum(np.log(Si) + Pi / Si))
+
+            r = optimize.minimize_scalar(f, bounds=(-5, 8), method="bounded",
+                                         options={"xatol": 1e-4})
+            return float(r.fun), float(r.x)
+
+        def total(log_g: float) -> float:
+            return sum(per_output(log_g, i)[0] for i in range(n_out))
+
+        rg = optimize.minimize_scalar(total, bounds=(-3, 3), method="bounded",
+                                      options={"xatol": 1e-4})
+        log_g = float(rg.x)
+        log_n = [per_output(log_g, i)[1] for i in range(n_out)]
+        return nseg * float(rg.fun), np.concatenate([[log_g], log_n])
+
+    held: dict = {}
+
+    def profile(lp_eta) -> float:
+        """The likelihood at the joint's (log psi, eta), the turbulence scale refitted and
+        the noise scales held at the nominal joint's (the noise floors hardly depend on
+        the joint; all of them are refitted at the optimum)."""
+        lp, eta = float(lp_eta[0]), float(lp_eta[1])
+        if not (-6 <= lp <= 1.5 and -0.2 <= eta <= 2.0):
+            return 1e300
+        R = response(lp, eta)
+        if R is None:
+            return 1e300
+        N = floor * np.exp(2 * held["log_n"])
+
+        def f(log_g):
+            S = R * np.exp(2 * log_g) + N
+            return float(np.sum(np.log(S) + pa / S))
+
+        r = optimize.minimize_scalar(f, bounds=(-3, 3), method="bounded",
+                                     options={"xatol": 1e-5})
+        return nseg * float(r.fun)
+
+    nominal_fun, nominal_nuis = nuisance(response(0.0, 0.0))
+    held["log_n"] = nominal_nuis[1:]
     if fit_joint:
-        # A freeplay can take most of the stiffness: the likelihood is scanned along the
-        # stiffness first (nuisance scales held), and the fit starts from the best point.
-        scan = []
-        for lp in np.log([0.03, 0.1, 0.2, 0.35, 0.5, 0.7, 0.85, 1.0, 1.2, 1.5]):
-            for eta in (0.0, 0.3):
-                r = optimize.minimize(lambda th: nll(np.concatenate([[lp, eta], th])),
-                                      start[2:], method="L-BFGS-B",
-                                      bounds=[(-3, 3)] + [(-5, 8)] * n_out)
-                scan.append((float(r.fun), lp, eta, tuple(r.x)))
-        _, lp, eta, nuis = min(scan)
-        x0 = np.concatenate([[lp, eta], nuis])
-        best = optimize.minimize(nll, x0, method="L-BFGS-B",
-                                 bounds=[(-6, 1.5), (-0.2, 2.0), (-3, 3)] + [(-5, 8)] * n_out)
-        theta = best.x
-        fun = float(best.fun)
+        # A freeplay can take most of the stiffness: the profile is scanned along the
+        # stiffness first, and walked from its best point by Nelder-Mead (the likelihood
+        # is so sharply peaked that a quasi-Newton first step overshoots into instability)
+        scan = [(profile((lp, eta)), lp, eta)
+                for lp in np.log([0.03, 0.1, 0.2, 0.35, 0.5, 0.7, 0.85, 1.0, 1.2, 1.5])
+                for eta in (0.0, 0.3)]
+        _, lp, eta = min(scan)
+        simplex = np.array([[lp, eta], [lp + 0.05, eta], [lp, eta + 0.03]])
+        best = optimize.minimize(profile, np.array([lp, eta]), method="Nelder-Mead",
+                                 options={"initial_simplex": simplex, "xatol": 1e-4,
+                                          "fatol": 1e-3, "maxfev": 400})
+        lp_eta = best.x
+        fun, nuis = nuisance(response(*lp_eta))
+        if fun > nominal_fun:  # never worse than the nominal joint
+            lp_eta, fun, nuis = np.zeros(2), nominal_fun, nominal_nuis
+        se = _curvature_se(profile, lp_eta, (0, 1))
     else:
-        theta, fun = start, float(r0.fun)
-    se = _curvature_se(nll, theta, (0, 1))
+        lp_eta, fun, nuis = np.zeros(2), nominal_fun, nominal_nuis
+        se = np.array([np.inf, np.inf])
+    theta = np.concatenate([lp_eta, nuis])
     psi = float(np.exp(theta[0]))
     R = response(theta[0], theta[1])
     S = R * np.exp(2 * theta[2]) + floor * np.exp(2 * theta[3:])
     return WindowFit(int(t_range_ns[0]), int(t_range_ns[1]), psi, float(psi * se[0]),
                      float(theta[1]), float(se[1]), float(np.exp(theta[2])),
-                     tuple(float(x) for x in np.exp(theta[3:])), fun, float(r0.fun), nseg,
+                     tuple(float(x) for x in np.exp(theta[3:])), fun, nominal_fun, nseg,
                      int(f.size), f_j, f, pa / S)
 
 
