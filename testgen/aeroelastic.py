@@ -261,8 +261,12 @@ def fly(a: Airframe, mech: Mechanism, plan: FlightPlan, seed: int, rate_hz: floa
             * rng_s.standard_normal(nrec),
             "command": rec["command"]}
     return {"fast": fast, "rate_hz": rate_hz, "q": q, "rho": rho, "U": U, "nz": nz[::oversample],
-            "max_oscillation_deg": float(np.percentile(np.abs(signal.detrend(np.degrees(
-                theta)[int(2 * fs):])), 99.9))}
+            # the surface's oscillation: its rotation above 2 Hz (the wind-up's slow
+            # deflection is not one)
+            "max_oscillation_deg": float(np.percentile(np.abs(signal.sosfiltfilt(
+                signal.butter(2, 2.0, "highpass", fs=fs, output="sos"),
+                np.degrees(theta))[int(2 * fs):]), 99.9)),
+            "true": true, "t_s": t, "inputs": U_in, "states": out_x}
 
 
 NAMES = {"hinge": ("HM_ELEV_R", "N·m", "hinge_moment"), "surface": ("AZ_ELEV_R", "g", "acceleration"),
