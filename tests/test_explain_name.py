@@ -105,6 +105,12 @@ def test_explain_config_refuses_unknown_keys():
         ExplainConfig.from_dict({"locate": {"windows_s": 3.0}})
     with pytest.raises(ConfigError, match=r"unknown table\(s\) \['model'\]"):
         ExplainConfig.from_dict({"model": {}})
+    with pytest.raises(ConfigError, match=r"\[name\].min_gap_deg = 'small': must be a finite"):
+        ExplainConfig.from_dict({"name": {"min_gap_deg": "small"}})
+    with pytest.raises(ConfigError, match=r"\[locate\].band_hz = \[30, 5\]"):
+        ExplainConfig.from_dict({"locate": {"band_hz": [30, 5]}})
+    cfg = ExplainConfig.from_dict({"locate": {"band_hz": [5, 60], "window_s": 8}})
+    assert cfg.locate.band_hz == (5.0, 60.0) and cfg.locate.window_s == 8
 
 
 def test_lco_explain_reads_a_recording_and_names_what_is_missing(control, tmp_path, capsys):

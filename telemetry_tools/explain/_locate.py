@@ -58,14 +58,32 @@ class LocateConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "LocateConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ConfigError(f"[locate]: unknown key(s) {unknown}; allowed: {sorted(known)}")
-        d = dict(d)
-        if d.get("band_hz") is not None:
-            d["band_hz"] = tuple(float(x) for x in d["band_hz"])
+        d = config_kwargs(cls, d, "locate", optional={"band_hz"})
+        band = d.get("band_hz")
+        if band is not None:
+            if not (isinstance(band, (list, tuple)) and len(band) == 2
+                    and all(_is_number(x) for x in band) and 0 < band[0] < band[1]):
+                raise ConfigError(f"[locate].band_hz = {band!r}: give [lo, hi] in Hz, "
+                                  "0 < lo < hi")
+            d["band_hz"] = (float(band[0]), float(band[1]))
         return cls(**d)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def config_kwargs(cls, d: Mapping, table: str, optional: set[str] = frozenset()) -> dict:
+    """The keyword arguments of a settings dataclass from a TOML table: unknown keys and
+    values that are not finite numbers are refused, naming the key and the value."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ConfigError(f"[{table}]: unknown key(s) {unknown}; allowed: {sorted(known)}")
+    for k, v in d.items():
+        if k not in optional and not _is_number(v):
+            raise ConfigError(f"[{table}].{k} = {v!r}: must be a finite number")
+    return dict(d)
 
 
 @dataclass(frozen=True)

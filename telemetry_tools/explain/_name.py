@@ -27,13 +27,12 @@ Pure: an :class:`~telemetry_tools.explain.Evidence` in, a :class:`Naming` out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 
-from ..errors import ConfigError
-from ._locate import Evidence, Finding
+from ._locate import Evidence, Finding, config_kwargs
 
 __all__ = ["NameConfig", "Hypothesis", "Naming", "name_mechanisms", "MECHANISMS"]
 
@@ -78,11 +77,7 @@ class NameConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "NameConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ConfigError(f"[name]: unknown key(s) {unknown}; allowed: {sorted(known)}")
-        return cls(**d)
+        return cls(**config_kwargs(cls, d, "name"))
 
 
 @dataclass(frozen=True)
