@@ -2,6 +2,8 @@
 
     python benchmarks/bench_explain.py [--seeds 2] [--controls 20] [--quick]
         [--family simulator|testgen|both] [--json results.json]
+    python benchmarks/bench_explain.py --long     # one 108 s recording at 1 kHz, timed
+    python benchmarks/bench_explain.py --case MECHANISM SIZE SEED [--family testgen]
 
 Every mechanism at three sizes (barely detectable, canonical, clear) with ``--seeds``
 seeds each, and ``--controls`` flights with nothing missing. In every flight the truth
@@ -296,7 +298,26 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="write every row")
     ap.add_argument("--case", nargs=3, metavar=("MECHANISM", "SIZE", "SEED"),
                     help="one flight of --family, with the explainer's whole summary")
+    ap.add_argument("--long", action="store_true",
+                    help="only the speed figure: one 108 s recording at 1 kHz (testgen, a "
+                    "canonical freeplay), read and explained")
     args = ap.parse_args(argv)
+    if args.long:
+        from testgen.aeroelastic import FlightPlan, write_case
+
+        plan = replace(FlightPlan(), duration_s=108.0, windup=(10.0, 80.0, 1.0, 3.0))
+        with tempfile.TemporaryDirectory() as d:
+            rec, mod, _, truth = write_case("freeplay", 0.01, 131000, Path(d), plan)
+            t0 = time.perf_counter()
+            src = RecordingSource(rec)
+            r = explain(load_model(mod), src, src.registry)
+            wall = time.perf_counter() - t0
+            ref = _reference_time(rec)
+            print(f"108 s at 1 kHz (testgen freeplay +-0.01 deg): read and explained in "
+                  f"{wall:.1f} s (target 60 s); named {r.naming.top} "
+                  f"{ {k: round(v, 4) for k, v in r.naming.hypotheses[0].parameters.items()} }; "
+                  f"read + one Welch per channel {ref:.2f} s: ratio {wall / ref:.0f}")
+        return 0
     if args.case:
         mech, size, seed = args.case[0], json.loads(args.case[1]), int(args.case[2])
         fam = "testgen" if args.family == "testgen" else "simulator"

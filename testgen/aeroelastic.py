@@ -210,8 +210,9 @@ def fly(a: Airframe, mech: Mechanism, plan: FlightPlan, seed: int, rate_hz: floa
     hm_static = q * a.area_m2 * a.chord_m * a.ch0 + a.hm_per_g * nz
     white = rng.standard_normal(N) * math.sqrt(fs)
     U_in = np.column_stack([hm_static, cmd_deg * DEG, white])
-    # start at rest under the first inputs
-    x = np.linalg.lstsq(A, -(B @ U_in[0]), rcond=None)[0]
+    # start at rest under the first static moment and command (the gust's driving noise
+    # is no steady input)
+    x = np.linalg.lstsq(A, -(B @ (U_in[0] * [1.0, 1.0, 0.0])), rcond=None)[0]
     K = a.joint_stiffness
     dgap = mech.freeplay_deg * DEG
     out_x = np.empty((N, n))
@@ -410,7 +411,8 @@ def _truth(a: Airframe, rng: np.random.Generator) -> Airframe:
                    gauge_bias_nm=u(-3.0, 3.0))
 
 
-def write_case(mechanism: str, size, seed: int, directory: Path):
+def write_case(mechanism: str, size, seed: int, directory: Path,
+               plan: FlightPlan | None = None):
     """Fly one blinded case and write ``<dir>/tg_<mechanism>_<seed>.mcap`` and its model
     file; returns (recording, model file, truth's largest surface oscillation in deg, the
     truth's parameters to compare with)."""
@@ -418,7 +420,7 @@ def write_case(mechanism: str, size, seed: int, directory: Path):
 
     from telemetry_tools.mcap_io import write_recording
 
-    plan = FlightPlan()
+    plan = plan or FlightPlan()
     rho, a_s = _atmosphere(plan.altitude_ft)
     U = plan.mach * a_s
     q = 0.5 * rho * U**2

@@ -183,8 +183,8 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
 
     def response(log_psi: float, eta: float):
         """Each output's auto-spectrum under unit turbulence, seen through the taper, for
-        the joint at (psi, eta); None where the model is unstable. Cached: the nuisance
-        scales' derivatives reuse it."""
+        the joint at (psi, eta); None where the model is unstable. Cached: the curvature
+        and the nuisance refits come back to the same points."""
         key = (float(log_psi), float(eta))
         if key not in cache:
             dk = (np.exp(log_psi) - 1.0) * K
@@ -200,13 +200,6 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
         return cache[key]
 
     pa = np.real(np.einsum("fii->fi", P))
-
-    def nll(theta):
-        R = response(theta[0], theta[1])
-        if R is None:
-            return 1e300
-        S = R * np.exp(2 * theta[2]) + floor * np.exp(2 * theta[3:])
-        return float(nseg * np.sum(np.log(S) + pa / S))
 
     n_out = len(outs)
 
