@@ -254,7 +254,10 @@ def _cmd_explain(args) -> int:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
         (out / "explain.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
-        print(f"{out / 'explain.json'}", file=sys.stderr)
+        from .explain_report import write_report
+
+        write_report(result, out / "explain.html", str(args.recording))
+        print(f"{out / 'explain.json'}, {out / 'explain.html'}", file=sys.stderr)
     print(json.dumps(doc, indent=1) if args.json else result.summary())
     return 0
 
@@ -508,7 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", required=True, metavar="MODEL",
                    help="model file (docs/model_format.md), or a scenario (file or built-in "
                    "name) whose linear part is the model")
-    s.add_argument("-o", "--output", metavar="REPORT_DIR", help="write explain.json there")
+    s.add_argument("-o", "--output", metavar="REPORT_DIR",
+                   help="write explain.json and the report explain.html (opens offline) there")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.add_argument("--config", metavar="EXPLAIN.toml", help="[locate] and [name] settings")
     s.set_defaults(func=_cmd_explain)

@@ -19,7 +19,7 @@ Pure: arrays in (a :class:`~telemetry_tools.explain.ModelDrive`), frozen results
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Mapping
 
 import numpy as np
@@ -102,6 +102,7 @@ class Finding:
     z: float
     significant: bool
     text: str
+    frequency_hz: float | None = None  # where a spectral finding sits
 
     def to_dict(self) -> dict:
         return {k.name: getattr(self, k.name) for k in fields(self)}
@@ -504,7 +505,7 @@ def _modes(model: LinearModel, drive: ModelDrive) -> tuple[float, ...]:
 
 
 def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Finding]:
-    """The largest peak of the residual spectrum over all outputs, as a finding: the
+    """The largest peak of the residual spectrum seen by two outputs, as a finding: the
     measured auto-spectrum over the fitted one, averaged over windows (each ratio has mean
     1 and variance 1 / segments where the model is right)."""
     if f.size == 0:
@@ -515,13 +516,19 @@ def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Findi
     k3 = np.ones(3) / 3
     sm = np.column_stack([np.convolve(ratio[:, i], k3, mode="same") for i in
                           range(ratio.shape[1])])
-    i_f, i_o = np.unravel_index(int(np.argmax(sm[1:-1])), sm[1:-1].shape)
-    i_f += 1
+    # A mode is a structural resonance: every sensor it moves sees it. The excess counted
+    # is the second sensor's at the peak (a single channel's excess is a sensor's or a
+    # local effect: a surface rattling in a freeplay band, seen by its position alone).
+    second = np.sort(sm, axis=1)[:, -2] if sm.shape[1] > 1 else sm[:, 0]
+    i_f = int(np.argmax(second[1:-1])) + 1
+    order = np.argsort(sm[i_f])[::-1]
     f_pk = float(f[i_f])
     near = min((abs(f_pk - fm) / fm for fm in modes), default=float("inf"))
-    name = model.outputs[outs[i_o]].name
-    return [_finding("residual_spectrum", "peak", f"{name}, {f_pk:.2f} Hz",
-                     float(sm[i_f, i_o]), 1.0, se / math.sqrt(3), "of fitted", cfg,
-                     f"the largest excess of measured over fitted spectrum: {sm[i_f, i_o]:.3g}x "
-                     f"at {f_pk:.2f} Hz in {name} ({100 * near:.0f} % from the nearest "
-                     f"modelled mode)")]
+    names = [model.outputs[outs[k]].name for k in order[:2]]
+    value = float(second[i_f])
+    fd = _finding("residual_spectrum", "peak", f"{', '.join(names)}, {f_pk:.2f} Hz",
+                  value, 1.0, se / math.sqrt(3), "of fitted", cfg,
+                  f"the largest excess of measured over fitted spectrum seen by two "
+                  f"sensors: {value:.3g}x at {f_pk:.2f} Hz in {' and '.join(names)} "
+                  f"({100 * near:.0f} % from the nearest modelled mode)")
+    return [replace(fd, frequency_hz=f_pk)]

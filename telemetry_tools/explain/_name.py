@@ -272,7 +272,7 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
 
     # -- a missing mode ---------------------------------------------------------------------
     if peak is not None and peak.significant and peak.value >= cfg.mode_excess:
-        f_pk = float(peak.where.rsplit(",", 1)[1].split()[0])
+        f_pk = float(peak.frequency_hz)
         clear = min((abs(f_pk - fm) / fm for fm in ev.model_modes_hz), default=1.0)
         low_edge = ev.residual_f_hz.size and f_pk <= ev.residual_f_hz[2]
         if clear >= cfg.mode_clearance and not low_edge:

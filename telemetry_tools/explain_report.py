@@ -1,0 +1,154 @@
+"""The ``lco explain`` report: one self-contained HTML file (plotly.js inside, no network)
+that a reviewer follows from "where" (the findings and their plots) to "what" (the ranked
+mechanisms with the evidence for and against). An adapter at the edge: the figures are
+pure builders of :class:`~telemetry_tools.explain.Explanation`, the page a thin writer.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+
+import numpy as np
+
+from .explain import Explanation
+
+__all__ = ["restoring_line_figure", "windows_figure", "residual_figure", "report_html",
+           "write_report"]
+
+
+def _go():
+    import plotly.graph_objects as go
+
+    return go
+
+
+def restoring_line_figure(r: Explanation):
+    """The joint's slow averages, moment against displacement, with the nominal line and
+    the fitted loaded lines; None without a static line."""
+    go = _go()
+    line = r.evidence.line
+    if line is None or line.d.size == 0:
+        return None
+    d_deg = np.degrees(line.d)
+    fig = go.Figure()
+    fig.add_trace(go.Scattergl(x=d_deg, y=line.m, mode="markers", name="slow averages",
+                               marker={"size": 4, "color": "#444"}))
+    x = np.linspace(d_deg.min(), d_deg.max(), 50)
+    K = line.nominal_stiffness
+    fig.add_trace(go.Scatter(x=x, y=K * np.radians(x), mode="lines", name="model: K d",
+                             line={"dash": "dot", "color": "#888"}))
+    for side, fit, sel in (("negative", line.negative, x < 0), ("positive", line.positive,
+                                                                  x > 0)):
+        if fit is None or not sel.any():
+            continue
+        xr = np.radians(x[sel])
+        y = fit.intercept + fit.slope * xr + line.cubic_ratio * K * xr**3
+        fig.add_trace(go.Scatter(x=x[sel], y=y, mode="lines", name=f"fitted, {side} side",
+                                 line={"width": 3}))
+    fig.update_layout(title=f"static restoring-force line of joint {r.evidence.joint!r}: "
+                            f"split {line.split:+.3g}, offset {line.offset:+.3g}",
+                      xaxis_title="measured relative displacement (deg)",
+                      yaxis_title="measured joint moment", height=420)
+    return fig
+
+
+def windows_figure(r: Explanation):
+    """Each quiet window's fitted stiffness ratio and added loss factor against its mean
+    joint moment, by load class."""
+    go = _go()
+    from plotly.subplots import make_subplots
+
+    ws = r.evidence.windows
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("joint stiffness / nominal",
+                                                        "added loss factor"))
+    colours = {"unloaded": "#d62728", "transition": "#ff7f0e", "loaded": "#1f77b4",
+               "unknown": "#7f7f7f"}
+    for load, c in colours.items():
+        sel = [w for w in ws if w.load == load]
+        if not sel:
+            continue
+        x = [w.moment_mean for w in sel]
+        for col, val, se in ((1, [w.fit.psi for w in sel], [w.fit.psi_se for w in sel]),
+                             (2, [w.fit.eta for w in sel], [w.fit.eta_se for w in sel])):
+            se = [s if math.isfinite(s) else 0.0 for s in se]
+            fig.add_trace(go.Scatter(x=x, y=val, mode="markers", name=load,
+                                     legendgroup=load, showlegend=col == 1,
+                                     marker={"color": c, "size": 8},
+                                     error_y={"type": "data", "array": se}), row=1, col=col)
+    fig.update_xaxes(title_text="window's mean joint moment")
+    fig.update_layout(title="windowed spectral fits (quiet flight)", height=420)
+    return fig
+
+
+def residual_figure(r: Explanation):
+    """Measured over fitted auto-spectrum per output, averaged over the windows, with the
+    modelled modes marked."""
+    go = _go()
+    ev = r.evidence
+    fig = go.Figure()
+    if ev.residual_f_hz.size:
+        for k, name in enumerate(ev.residual_outputs):
+            fig.add_trace(go.Scatter(x=ev.residual_f_hz, y=ev.residual_ratio[:, k],
+                                     mode="lines", name=name))
+    for f in ev.model_modes_hz:
+        fig.add_vline(x=f, line_dash="dot", line_color="#888")
+    fig.add_hline(y=1.0, line_color="#444")
+    fig.update_layout(title="residual spectrum: measured / fitted (1 where the model is "
+                            "right; dotted: the model's modes)",
+                      xaxis_title="frequency (Hz)", yaxis_title="ratio", height=380)
+    return fig
+
+
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def report_html(r: Explanation, recording: str = "") -> str:
+    """The whole report as one HTML page (plotly.js inline once)."""
+    n = r.naming
+    parts = [f"<h1>lco explain: {_esc(n.verdict)}</h1>",
+             f"<p><b>recording</b> {_esc(recording)} &nbsp; <b>model</b> {_esc(r.model)} "
+             f"&nbsp; <b>joint</b> {_esc(r.evidence.joint)} &nbsp; "
+             f"{(r.t_range_ns[1] - r.t_range_ns[0]) / 1e9:.1f} s bound, "
+             f"{len(r.evidence.windows)} quiet windows, {r.elapsed_s:.1f} s</p>",
+             f"<p class='verdict'>{_esc(n.text)}</p>",
+             "<h2>What: the mechanisms, ranked</h2>"]
+    if not n.hypotheses:
+        parts.append("<p>No candidate: nothing departs beyond the thresholds.</p>")
+    for h in n.hypotheses:
+        params = ", ".join(f"{_esc(k)} = {v:.4g}" for k, v in h.parameters.items())
+        parts.append(f"<h3>{_esc(h.mechanism)} (score {h.score:.1f})</h3><p>{params}</p><ul>"
+                     + "".join(f"<li>for: {_esc(t)}</li>" for t in h.evidence_for)
+                     + "".join(f"<li>against: {_esc(t)}</li>" for t in h.evidence_against)
+                     + "</ul>")
+    parts.append("<h2>Where: the findings</h2><table><tr><th>source</th><th>quantity</th>"
+                 "<th>where</th><th>value</th><th>nominal</th><th>se</th><th>z</th></tr>")
+    for f in r.evidence.findings:
+        cls = " class='sig'" if f.significant else ""
+        parts.append(f"<tr{cls}><td>{_esc(f.source)}</td><td>{_esc(f.quantity)}</td>"
+                     f"<td>{_esc(f.where)}</td><td>{f.value:.4g} {_esc(f.unit)}</td>"
+                     f"<td>{f.nominal:.4g}</td><td>{f.se:.3g}</td><td>{f.z:+.1f}</td></tr>")
+    parts.append("</table>")
+    figs = [f for f in (restoring_line_figure(r), windows_figure(r), residual_figure(r))
+            if f is not None]
+    for i, fig in enumerate(figs):
+        parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
+    parts.append("<h2>How much better</h2><p>The augmented model's fit (before and after on "
+                 "held-out windows) is not built yet: this report locates and names.</p>")
+    for note in r.evidence.notes:
+        parts.append(f"<p>note: {_esc(note)}</p>")
+    style = ("body{font-family:sans-serif;max-width:1200px;margin:auto}"
+             "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;"
+             "padding:2px 6px}tr.sig{background:#fde}.verdict{font-size:18px}")
+    return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>lco explain</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>")
+
+
+def write_report(r: Explanation, path, recording: str = "") -> None:
+    """Write :func:`report_html` atomically."""
+    from ._atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(report_html(r, recording))
