@@ -52,6 +52,7 @@ from simulator.elements import CubicStiffness  # noqa: E402
 from simulator.export import export_linear_model  # noqa: E402
 from simulator.run import FlightSimulator  # noqa: E402
 from simulator.scenario import load_scenario  # noqa: E402
+from telemetry_tools.blocks import Block  # noqa: E402
 from telemetry_tools.events import EventKind  # noqa: E402
 from telemetry_tools.explain import explain, load_model, save_model  # noqa: E402
 from telemetry_tools.mcap_io import write_recording  # noqa: E402
@@ -67,8 +68,11 @@ SIM_SIZES = {
     "cubic_softening": (-60.0, -150.0, -400.0),
     "gauge_bias": (12.0, 25.0, 60.0),  # N·m
     "gauge_nonlinearity": (4.0, 8.0, 20.0),  # N·m amplitude of the tanh, width 40 N·m
+    # the command recorded ahead of the one the surface follows (ms): a command-path delay
+    "command_delay": (1.0, 3.0, 10.0),
 }
-TARGETS = {"half_width_deg": 0.20, "coulomb_moment": 0.30, "bias": 0.20, "k_cubic": 0.25}
+TARGETS = {"half_width_deg": 0.20, "coulomb_moment": 0.30, "bias": 0.20, "k_cubic": 0.25,
+           "delay_s": 0.001}  # (the delay's target is absolute: 1 ms)
 
 
 @dataclass
@@ -135,11 +139,33 @@ def simulator_case(case: Case, tmp: Path) -> tuple[Path, Path, float]:
     t = replace(t, elements=tuple(els), strain_gauge=sg)
     sim = FlightSimulator(t)
     blocks = sim.run()
+    if m == "command_delay":
+        blocks = _advance_command(blocks, "excitation_cmd_deg", size * 1e-3)
+        case.truth["delay_s"] = size * 1e-3
     rec = tmp / f"{case.family}_{m}_{case.seed}.mcap"
     write_recording(rec, blocks, registry=sim.registry, metadata=sim.metadata)
     mod = save_model(model, tmp / f"{case.family}_{m}_{case.seed}.toml")
     amp = max((x["amplitude_deg"] for x in sim.truth.lco_intervals), default=0.0)
     return rec, mod, amp
+
+
+def _advance_command(blocks, channel: str, delay_s: float):
+    """The recording with ``channel`` written ``delay_s`` ahead of what the surface
+    followed: to the model, the command path holds a delay of ``delay_s``."""
+    fast = [b for b in blocks if channel in b.channels]
+    col = fast[0].channels.index(channel)
+    x = np.concatenate([np.asarray(b.column(channel)) for b in fast])
+    n = int(round(delay_s * fast[0].rate_hz))
+    x = np.concatenate([x[n:], np.repeat(x[-1:], n)])
+    out, i = [], 0
+    for b in blocks:
+        if b in fast:
+            data = np.array(b.data)
+            data[:, col] = x[i:i + len(data)]
+            i += len(data)
+            b = Block(b.group, b.seq, b.t0_ns, b.rate_hz, b.channels, data)
+        out.append(b)
+    return out
 
 
 def _cases(family: str, seeds: int, controls: int, quick: bool) -> list[Case]:
@@ -221,6 +247,8 @@ def _param_errors(rows: list[dict]) -> dict:
             errs["bias"].append(p["bias"] / t["bias"] - 1)
         if "k_cubic_ratio" in t and "k_cubic_ratio" in p:
             errs["k_cubic"].append(p["k_cubic_ratio"] / t["k_cubic_ratio"] - 1)
+        if "delay_s" in t and "delay_s" in p:
+            errs["delay_s"].append(p["delay_s"] - t["delay_s"])
     return errs
 
 
@@ -267,6 +295,11 @@ def report(rows: list[dict], family: str) -> None:
               f"({100 * ok / len(canon):.0f} %)")
     for k, v in _param_errors(rows).items():
         v = np.abs(v)
+        if k == "delay_s":
+            print(f"parameter delay: |error| median {1e3 * np.median(v):.2f} ms, max "
+                  f"{1e3 * v.max():.2f} ms over {v.size} (target 1 ms), within target "
+                  f"{int(np.sum(v <= TARGETS[k]))}/{v.size}")
+            continue
         print(f"parameter {k}: |error| median {100 * np.median(v):.1f} %, max "
               f"{100 * v.max():.1f} % over {v.size} (target {100 * TARGETS[k]:.0f} %), within "
               f"target {int(np.sum(v <= TARGETS[k]))}/{v.size}")

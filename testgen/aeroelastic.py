@@ -43,6 +43,7 @@ SIZES = {
     "gauge_bias": (12.0, 25.0, 60.0),  # N·m
     "gauge_nonlinearity": (4.0, 8.0, 20.0),  # N·m, tanh of width 40 N·m
     "missing_mode": (0.3, 0.6, 1.0),  # the extra mode's share of the surface response
+    "command_delay": (1.0, 3.0, 10.0),  # ms between the recorded and the applied command
 }
 
 
@@ -92,6 +93,7 @@ class Mechanism:
     cubic_ratio: float = 0.0  # k3 / K, per rad^2
     extra_mode_hz: float = 17.0
     extra_mode_share: float = 0.0
+    command_delay_s: float = 0.0  # the actuator follows the recorded command this late
 
 
 def _atmosphere(alt_ft: float) -> tuple[float, float]:
@@ -209,7 +211,9 @@ def fly(a: Airframe, mech: Mechanism, plan: FlightPlan, seed: int, rate_hz: floa
     nz = nz0 + (nz1 - nz0) * (0.5 - 0.5 * np.cos(math.pi * s))
     hm_static = q * a.area_m2 * a.chord_m * a.ch0 + a.hm_per_g * nz
     white = rng.standard_normal(N) * math.sqrt(fs)
-    U_in = np.column_stack([hm_static, cmd_deg * DEG, white])
+    lag = int(round(mech.command_delay_s * fs))
+    applied = np.concatenate([np.zeros(lag), cmd_deg[:N - lag]]) if lag else cmd_deg
+    U_in = np.column_stack([hm_static, applied * DEG, white])
     # start at rest under the first static moment and command (the gust's driving noise
     # is no steady input)
     x = np.linalg.lstsq(A, -(B @ (U_in[0] * [1.0, 1.0, 0.0])), rcond=None)[0]
@@ -448,6 +452,9 @@ def write_case(mechanism: str, size, seed: int, directory: Path,
         truth["bias"] = a.gauge_bias_nm
     if mechanism == "gauge_nonlinearity":
         a = replace(a, gauge_nl_nm=size)
+    if mechanism == "command_delay":
+        mech = replace(mech, command_delay_s=size * 1e-3)
+        truth["delay_s"] = size * 1e-3
     if mechanism == "missing_mode":
         mech = replace(mech, extra_mode_share=size)
         truth["frequency_hz"] = mech.extra_mode_hz

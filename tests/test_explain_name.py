@@ -98,6 +98,34 @@ def test_a_cubic_hardening_spring_is_named(control):
     assert ratio == pytest.approx(300.0, rel=0.25)
 
 
+def test_a_command_path_delay_is_named_and_read(control):
+    """The recorded command written 3 ms ahead of the one the surface followed: to the
+    model the command path holds 3 ms."""
+    from telemetry_tools.blocks import Block
+
+    model, blocks, sim, _ = control
+    ch = "excitation_cmd_deg"
+    fast = [b for b in blocks if ch in b.channels]
+    x = np.concatenate([np.asarray(b.column(ch)) for b in fast])
+    n = int(round(0.003 * fast[0].rate_hz))
+    x = np.concatenate([x[n:], np.repeat(x[-1:], n)])
+    out, i = [], 0
+    col = fast[0].channels.index(ch)
+    for b in blocks:
+        if ch in b.channels:
+            data = np.array(b.data)
+            data[:, col] = x[i:i + len(data)]
+            i += len(data)
+            b = Block(b.group, b.seq, b.t0_ns, b.rate_hz, b.channels, data)
+        out.append(b)
+    r = explain(model, out, sim.registry)
+    assert r.naming.top == "command_delay", r.summary()
+    assert r.naming.hypotheses[0].parameters["delay_s"] == pytest.approx(0.003, abs=0.001)
+    # and the flight as recorded shows none
+    delay = control[3].evidence.finding("command_transfer", "delay")
+    assert abs(delay.value) < 0.0005 and not delay.significant
+
+
 def test_explain_config_refuses_unknown_keys():
     from telemetry_tools.errors import ConfigError
 

@@ -359,6 +359,10 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     f_res, ratio = _residual(windows)
     modes = _modes(model, drive)
     findings += _residual_findings(f_res, ratio, windows, modes, model, outs, cfg)
+    transfer_fit = _command_transfer(model, drive, j, quiet, rate, cfg, band)
+    if transfer_fit is not None:
+        findings += transfer_fit[0]
+        notes += transfer_fit[1]
     return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
                     tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
                     gauge_line, disp_line)
@@ -486,6 +490,83 @@ def _load_findings(gauge: LoadLine | None, disp: LoadLine | None, cfg: LocateCon
                             f"the {what} against the predicted moment bends: its slope "
                             f"{100 * ln.bend:+.2g} % at the largest load"))
     return out
+
+
+def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np.ndarray,
+                      rate: float, cfg: LocateConfig, band: tuple[float, float]):
+    """The command-to-output transfer residual where the command moves: the measured
+    frequency response (cross over auto spectrum) over the model's, for the outputs that
+    measure the joint. A command-path delay tau is a phase -2 pi f tau, linear in
+    frequency and through the origin; it is fitted over the frequencies where the
+    command and the output are coherent (>= 0.9), each weighted by its coherence's
+    information gamma^2 / (1 - gamma^2). Returns (findings, notes) or None with no
+    excited stretch."""
+    from scipy import signal
+
+    cmd = [k for k, i in enumerate(model.inputs) if i.measured and i.value is None and (
+        any(c == "role:excitation" for c in i.channels)
+        or (j.displacement_input is not None and j.displacement_input[k] != 0))]
+    if not cmd:
+        return None
+    k = cmd[0]
+    moving = ~quiet
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(np.int8), [0]])))
+    stretches = [(a, b) for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2 * rate]
+    if not stretches:
+        return [], ["no excited stretch of 2 s or more: no command transfer"]
+    outs = [o for o in range(len(model.outputs))
+            if j.output_feedback[o] != 0 or np.any(model.C.const[o] * j.displacement)]
+    nper = int(round(cfg.segment_s * rate))
+    phases, weights, freqs, gains = [], [], [], []
+    for a, b in stretches:
+        u = drive.u[a:b, k]
+        p = {name: float(np.mean(v[a:b])) for name, v in drive.schedule.items()}
+        A, B, C, D = joint_matrices(model, p)
+        for o in outs:
+            y = drive.measured[a:b, o]
+            f, Puy = signal.csd(u, y, fs=rate, nperseg=min(nper, b - a))
+            _, Puu = signal.welch(u, fs=rate, nperseg=min(nper, b - a))
+            _, Pyy = signal.welch(y, fs=rate, nperseg=min(nper, b - a))
+            sel = (f >= band[0]) & (f <= band[1]) & (Puu > 0)
+            f, Puy, Puu, Pyy = f[sel], Puy[sel], Puu[sel], Pyy[sel]
+            coh = np.abs(Puy) ** 2 / (Puu * Pyy)
+            H_meas = Puy / Puu  # scipy's csd(u, y) is conj(U) Y: the transfer u -> y
+            n = A.shape[0]
+            H_mod = np.array([(C[o] @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - A, B[:, k])
+                               + D[o, k]) for fi in f])
+            ok = (coh >= 0.9) & (np.abs(H_mod) > 0)
+            if ok.sum() < 4:
+                continue
+            R = H_meas[ok] / H_mod[ok]
+            phases.append(np.unwrap(np.angle(R)))
+            weights.append(coh[ok] / (1 - np.minimum(coh[ok], 0.999)))
+            freqs.append(f[ok])
+            gains.append(np.abs(R))
+    if not phases:
+        return [], ["the command and the outputs are nowhere coherent: no command transfer"]
+    ph, w, fr = (np.concatenate(x) for x in (phases, weights, freqs))
+    X = -2 * np.pi * fr
+    tau = float(np.sum(w * X * ph) / np.sum(w * X * X))
+    res = ph - X * tau
+    # residual scatter, the bins of one stretch's outputs not independent: a share of one
+    s2 = float(np.sum(w * res**2) / np.sum(w)) * len(outs)
+    tau_se = math.sqrt(s2 / float(np.sum(X * X * w / np.mean(w))) + 1e-12)
+    # how much of the phase the delay explains
+    r2 = 1 - float(np.sum(w * res**2)) / max(float(np.sum(w * ph**2)), 1e-300)
+    g = np.concatenate(gains)
+    f_delay = _finding("command_transfer", "delay", f"{len(stretches)} excited stretch(es), "
+                       f"{fr.min():.1f}-{fr.max():.1f} Hz", tau, 0.0, tau_se, "s", cfg,
+                       f"the outputs follow the command {1e3 * tau:+.2f} ms later than the "
+                       f"model says (a phase linear in frequency, {100 * max(r2, 0):.0f} % of "
+                       "the phase residual)")
+    f_gain = _finding("command_transfer", "gain", f"{fr.min():.1f}-{fr.max():.1f} Hz",
+                      float(np.median(g)), 1.0, float(np.std(g) / math.sqrt(len(g))),
+                      "of modelled", cfg,
+                      f"the command-to-output gain is {np.median(g):.3g} of the model's")
+    f_fit = _finding("command_transfer", "delay_r2", "phase residual", max(r2, 0.0), 0.0,
+                     float("inf"), "share", cfg, "the share of the phase residual a delay "
+                     "explains")
+    return [f_delay, f_gain, f_fit], []
 
 
 def _residual(windows: list[WindowEvidence]) -> tuple[np.ndarray, np.ndarray]:

@@ -14,8 +14,10 @@ gauge_bias                  both loaded intercepts moved together; the structure
                             modelled (no parting, no stiffness change)
 gauge_nonlinearity          loaded lines parted the other way (``-2 a``), the centre
                             steeper: an output-map error, not structure
-missing_mode                a narrow excess of measured over fitted spectrum away from
-                            every modelled mode
+missing_mode                an excess of measured over fitted spectrum, seen by two
+                            sensors, away from every modelled mode
+command_delay               the command-to-output transfer's phase residual linear in
+                            frequency (a delay in the command path)
 linear_parameters           the null alternative: a uniform stiffness or damping error,
                             a gauge gain, within what an analyst's model misses
 none                        nothing departs beyond the thresholds
@@ -38,7 +40,7 @@ __all__ = ["NameConfig", "Hypothesis", "Naming", "name_mechanisms", "MECHANISMS"
 
 MECHANISMS = ("freeplay", "friction", "freeplay_with_friction", "cubic_hardening",
               "cubic_softening", "gauge_bias", "gauge_nonlinearity", "missing_mode",
-              "linear_parameters", "none")
+              "command_delay", "linear_parameters", "none")
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,9 @@ class NameConfig:
     mode_clearance : ... at least this relative distance from every modelled mode.
     ambiguity : a second hypothesis scoring this fraction of the first makes the verdict
         "ambiguous".
+    min_delay_s : smallest command-path delay named ...
+    delay_share : ... when a delay explains at least this share of the transfer's phase
+        residual.
     """
 
     min_gap_deg: float = 0.003
@@ -74,6 +79,8 @@ class NameConfig:
     mode_excess: float = 1.6
     mode_clearance: float = 0.15
     ambiguity: float = 0.8
+    min_delay_s: float = 0.0005
+    delay_share: float = 0.5
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "NameConfig":
@@ -279,6 +286,15 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
             hyps.append(Hypothesis(
                 "missing_mode", _sig(peak), {"frequency_hz": f_pk}, (peak.text,), (),
                 f"a structural mode the model lacks near {f_pk:.3g} Hz: {peak.text}"))
+
+    # -- a command-path delay --------------------------------------------------------------
+    delay = F("command_transfer", "delay")
+    share = F("command_transfer", "delay_r2")
+    if delay is not None and delay.significant and abs(delay.value) >= cfg.min_delay_s and \
+            share is not None and share.value >= cfg.delay_share:
+        hyps.append(Hypothesis(
+            "command_delay", _sig(delay), {"delay_s": float(delay.value)}, (delay.text,), (),
+            f"a delay of {1e3 * delay.value:.2f} ms in the command path: {delay.text}"))
 
     # -- the null: linear parameters --------------------------------------------------------
     lin_for = [f.text for f in (psi_l, eta_l, slope) if f is not None and f.significant]
