@@ -137,6 +137,15 @@ def simulator_case(case: Case, tmp: Path) -> tuple[Path, Path, float]:
     if m == "gauge_nonlinearity":
         sg = replace(sg, nonlinearity_nm=size)
     t = replace(t, elements=tuple(els), strain_gauge=sg)
+    # the truth's quasi-static law in explain's terms (fit.static_law): the gauge's gain and
+    # the truth's stiffness over the model's, its bias
+    ratio = (1 + sg.gain_error) * K / model.joints[0].stiffness * span
+    case.truth["law"] = {"stiffness_ratio": ratio, "bias": sg.offset_nm,
+                         "half_width_deg": fp or 0.0, "centre_deg": 0.0,
+                         "amplitude": (1 + sg.gain_error) * sg.nonlinearity_nm,
+                         "width": sg.nonlinearity_width_nm / (K * span)
+                         * model.joints[0].stiffness,
+                         "k_cubic_ratio": ratio * size if m.startswith("cubic") else 0.0}
     sim = FlightSimulator(t)
     blocks = sim.run()
     if m == "command_delay":
@@ -225,12 +234,26 @@ def run_case(case: Case, tmp: Path) -> dict:
     wall = time.perf_counter() - t0
     ref = _reference_time(rec)
     top = r.naming.hypotheses[0] if r.naming.verdict != "none" and r.naming.hypotheses else None
+    closure = {}
+    law = case.truth.pop("law", None)
+    if r.fits and law is not None and r.evidence.line is not None and \
+            r.fits[0].mechanism == case.mechanism:
+        from telemetry_tools.explain._fit import held_out_split, static_law
+
+        f0, line = r.fits[0], r.evidence.line
+        hold = ~held_out_split(np.arange(line.d.size) * line.average_s)
+        true = static_law(case.mechanism, law, line.d[hold], line.nominal_stiffness)
+        m_true = float(np.sqrt(np.mean((line.m[hold] - true) ** 2)))
+        closure = {"before": f0.misfit_before, "after": f0.misfit_after, "true": m_true,
+                   "closed": (f0.misfit_before - f0.misfit_after)
+                   / max(f0.misfit_before - m_true, 1e-12)}
     return {"family": case.family, "truth": case.mechanism, "size": case.size,
             "seed": case.seed, "verdict": r.naming.verdict, "named": r.naming.top,
             "pair": list(r.naming.pair), "parameters": dict(top.parameters) if top else {},
             "truth_parameters": dict(case.truth), "time_s": wall, "reference_s": ref,
             "duration_s": (r.t_range_ns[1] - r.t_range_ns[0]) / 1e9,
-            "truth_max_oscillation_deg": amp, "flagged": _flagged(rec)}
+            "truth_max_oscillation_deg": amp, "flagged": _flagged(rec),
+            "closure": closure}
 
 
 def _param_errors(rows: list[dict]) -> dict:
@@ -303,6 +326,12 @@ def report(rows: list[dict], family: str) -> None:
         print(f"parameter {k}: |error| median {100 * np.median(v):.1f} %, max "
               f"{100 * v.max():.1f} % over {v.size} (target {100 * TARGETS[k]:.0f} %), within "
               f"target {int(np.sum(v <= TARGETS[k]))}/{v.size}")
+    cl = [r["closure"] for r in rows if r.get("closure")]
+    if cl:
+        c = np.array([x["closed"] for x in cl])
+        print(f"held-out misfit closed (static laws: (analyst - fitted) / (analyst - true), "
+              f"target >= 70 %): median {100 * np.median(c):.0f} %, min {100 * c.min():.0f} % "
+              f"over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}")
     flagged = sum(r["flagged"] > 0 for r in rows)
     print(f"flagged by the detectors (LCO or damping drop): {flagged} of {len(rows)}; truth's "
           f"largest surface oscillation {max(r['truth_max_oscillation_deg'] for r in rows):.3f} "

@@ -134,8 +134,20 @@ def report_html(r: Explanation, recording: str = "") -> str:
             if f is not None]
     for i, fig in enumerate(figs):
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
-    parts.append("<h2>How much better</h2><p>The augmented model's fit (before and after on "
-                 "held-out windows) is not built yet: this report locates and names.</p>")
+    parts.append("<h2>How much better</h2>")
+    if not r.fits:
+        parts.append("<p>No fitted law: the mechanism named is not a static one (friction, a "
+                     "missing mode, a delay: their output-error fits are not built yet), or "
+                     "nothing was named.</p>")
+    for f in r.fits:
+        iv = ", ".join(f"{_esc(k)} {a:.4g} to {b:.4g}" for k, (a, b) in f.intervals.items())
+        parts.append(
+            f"<p><b>{_esc(f.mechanism)}</b> fitted: "
+            + ", ".join(f"{_esc(k)} = {v:.4g}" for k, v in f.parameters.items())
+            + (f" (95 % profile-likelihood intervals: {iv})" if iv else "")
+            + f". {_esc(f.metric)} on held-out data: {f.misfit_before:.3g} with the analyst's "
+            f"model, {f.misfit_after:.3g} {_esc(f.unit)} with the fitted law "
+            f"({100 * f.improvement:.0f} % less); delta AIC {f.delta_aic:.1f}.</p>")
     for note in r.evidence.notes:
         parts.append(f"<p>note: {_esc(note)}</p>")
     style = ("body{font-family:sans-serif;max-width:1200px;margin:auto}"

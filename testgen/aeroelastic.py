@@ -458,6 +458,14 @@ def write_case(mechanism: str, size, seed: int, directory: Path,
     if mechanism == "missing_mode":
         mech = replace(mech, extra_mode_share=size)
         truth["frequency_hz"] = mech.extra_mode_hz
+    # the truth's quasi-static law in explain's terms: the gauge's gain and the truth's
+    # stiffness over the model's, its bias (the fit's static_law)
+    ratio = a.gauge_gain * a.joint_stiffness / nominal.joint_stiffness
+    truth["law"] = {"stiffness_ratio": ratio, "bias": a.gauge_bias_nm,
+                    "half_width_deg": mech.freeplay_deg, "centre_deg": 0.0,
+                    "amplitude": a.gauge_gain * a.gauge_nl_nm,
+                    "width": a.gauge_nl_width_nm * nominal.joint_stiffness / a.joint_stiffness,
+                    "k_cubic_ratio": ratio * mech.cubic_ratio}
     flight = fly(a, mech, plan, seed)
     reg, blocks = blocks_of(flight, plan, seed)
     directory = Path(directory)

@@ -74,6 +74,12 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
     hw = r.naming.hypotheses[0].parameters["half_width_deg"]
     assert hw == pytest.approx(0.02, rel=0.2)
     assert "freeplay" in r.naming.text and "0.02" in r.naming.text
+    # the fitted law, its profile-likelihood interval, and the held-out fit improving
+    (fit,) = r.fits
+    lo, hi = fit.intervals["half_width_deg"]
+    assert lo <= fit.parameters["half_width_deg"] <= hi
+    assert fit.parameters["half_width_deg"] == pytest.approx(0.02, rel=0.1)
+    assert fit.improvement > 0.7 and fit.delta_aic > 10
 
 
 def test_a_gauge_bias_is_named_and_read(control):
@@ -81,12 +87,17 @@ def test_a_gauge_bias_is_named_and_read(control):
     r = explain(model, blocks, sim.registry)
     assert r.naming.top == "gauge_bias", r.summary()
     assert r.naming.hypotheses[0].parameters["bias"] == pytest.approx(25.0, rel=0.2)
+    assert r.fits[0].parameters["bias"] == pytest.approx(25.0, rel=0.05)
 
 
 def test_a_gauge_near_zero_nonlinearity_is_an_output_map_error(control):
     model, blocks, sim = _flight("gauge", 15.0)
     r = explain(model, blocks, sim.registry)
     assert r.naming.top == "gauge_nonlinearity", r.summary()
+    (fit,) = r.fits  # HM + 15 tanh(HM / 40) fitted: amplitude and width read back
+    assert fit.parameters["amplitude"] == pytest.approx(15.0, rel=0.2)
+    assert fit.parameters["width"] == pytest.approx(40.0, rel=0.3)
+    assert fit.improvement > 0.7
 
 
 def test_a_cubic_hardening_spring_is_named(control):

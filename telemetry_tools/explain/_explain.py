@@ -17,6 +17,7 @@ from ..blocks import Block
 from ..channels import ChannelRegistry
 from ..errors import ConfigError
 from ._drive import check_stable, drive_from_blocks
+from ._fit import MechanismFit, fit_static
 from ._locate import Evidence, LocateConfig, locate
 from ._model import LinearModel
 from ._name import NameConfig, Naming, name_mechanisms
@@ -53,6 +54,7 @@ class Explanation:
     evidence: Evidence
     naming: Naming
     elapsed_s: float
+    fits: tuple[MechanismFit, ...] = ()
 
     def to_dict(self) -> dict:
         ev = self.evidence
@@ -88,6 +90,7 @@ class Explanation:
                     "split", "split_se", "offset", "offset_se", "slope_ratio",
                     "slope_ratio_se", "cubic_ratio", "cubic_ratio_se", "central_slope_ratio",
                     "central_slope_ratio_se", "vibration")}},
+            "fits": [f.to_dict() for f in self.fits],
             "model_modes_hz": list(ev.model_modes_hz),
             "notes": list(ev.notes),
             "elapsed_s": self.elapsed_s,
@@ -104,6 +107,14 @@ class Explanation:
             lines.append(f"  {h.mechanism:<24} score {h.score:6.1f}  {params}")
             lines += [f"      for: {t}" for t in h.evidence_for]
             lines += [f"      against: {t}" for t in h.evidence_against]
+        for f in self.fits:
+            iv = ", ".join(f"{k} {a:.4g}..{b:.4g}" for k, (a, b) in f.intervals.items())
+            lines.append(f"fitted {f.mechanism}: "
+                         + ", ".join(f"{k} {v:.4g}" for k, v in f.parameters.items())
+                         + (f" (95 %: {iv})" if iv else "")
+                         + f"; {f.metric} {f.misfit_before:.3g} -> {f.misfit_after:.3g} "
+                         f"{f.unit} ({100 * f.improvement:.0f} % less), delta AIC "
+                         f"{f.delta_aic:.1f}")
         sig = [f for f in self.evidence.findings if f.significant]
         lines.append(f"significant findings ({len(sig)} of {len(self.evidence.findings)}):")
         lines += [f"  {f.source}.{f.quantity} at {f.where}: {f.value:.4g} (nominal "
@@ -128,5 +139,8 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     check_stable(model, drive.schedule)
     ev = locate(model, drive, cfg.locate, progress=progress)
     naming = name_mechanisms(ev, cfg.name)
+    lead = naming.hypotheses[:2 if naming.verdict == "ambiguous" else 1] \
+        if naming.verdict != "none" else ()
+    fits = tuple(f for f in (fit_static(ev, h) for h in lead) if f is not None)
     return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
-                       drive.left_out_ns, ev, naming, time.perf_counter() - t0)
+                       drive.left_out_ns, ev, naming, time.perf_counter() - t0, fits)

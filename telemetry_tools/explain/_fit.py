@@ -1,0 +1,187 @@
+"""Model: fit the named mechanism's law and show the fit improve on held-out data.
+
+The static mechanisms (a freeplay, a gauge bias, a gauge's near-zero nonlinearity, a
+cubic spring) are laws of the joint's quasi-static moment against its displacement,
+fitted to the static line's slow averages by least squares, the non-smooth parameters (a
+gap's half-width and centre, a tanh's width) by profile likelihood on a grid, with 95 %
+intervals where the profile rises by 1.92 (a chi-square of one degree of freedom over
+two). The averages are split in alternate 2 s blocks: the law is fitted on one set and
+the misfit (rms of the measured moment less the law's) measured on the other, before
+(the analyst's ``K d``) and after. A command-path delay is fitted from the transfer and
+shown on the excited stretch's second half: the outputs' rms error of the linear model
+driven by the measured inputs, without and with the delay.
+
+Pure: arrays in, a :class:`MechanismFit` out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from ._locate import Evidence
+from ._name import Hypothesis
+
+__all__ = ["MechanismFit", "static_law", "fit_static", "held_out_split"]
+
+STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
+          "cubic_hardening", "cubic_softening")
+
+
+@dataclass(frozen=True)
+class MechanismFit:
+    """A fitted mechanism: its parameters with 95 % intervals (``intervals``, where the
+    profile gives one), the held-out misfit before (the analyst's model) and after, the
+    misfit's ``metric`` and ``unit``, and ``delta_aic``, the Akaike criterion of the
+    analyst's model less the augmented one's on the fitting half (positive: the
+    mechanism earns its parameters)."""
+
+    mechanism: str
+    parameters: Mapping[str, float]
+    intervals: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    misfit_before: float = float("nan")
+    misfit_after: float = float("nan")
+    metric: str = ""
+    unit: str = ""
+    delta_aic: float = float("nan")
+
+    @property
+    def improvement(self) -> float:
+        """The share of the held-out misfit the fit removes (1: all of it)."""
+        if not (self.misfit_before > 0):
+            return float("nan")
+        return 1.0 - self.misfit_after / self.misfit_before
+
+    def to_dict(self) -> dict:
+        return {"mechanism": self.mechanism, "parameters": dict(self.parameters),
+                "intervals": {k: list(v) for k, v in self.intervals.items()},
+                "misfit_before": self.misfit_before, "misfit_after": self.misfit_after,
+                "improvement": self.improvement, "metric": self.metric, "unit": self.unit,
+                "delta_aic": self.delta_aic}
+
+
+def static_law(mechanism: str, p: Mapping[str, float], d: np.ndarray, K: float
+               ) -> np.ndarray:
+    """The joint's quasi-static measured moment under ``mechanism`` with parameters ``p``
+    (angles in deg, as the naming reports them) at displacements ``d`` (rad); K the
+    nominal stiffness. The analyst's model is ``K d``."""
+    d = np.asarray(d, float)
+    k = p.get("stiffness_ratio", 1.0) * K
+    b = p.get("gauge_bias", p.get("bias", 0.0))
+    if mechanism in ("freeplay", "freeplay_with_friction"):
+        delta = math.radians(p["half_width_deg"])
+        x = d - math.radians(p.get("centre_deg", 0.0))
+        return k * np.sign(x) * np.clip(np.abs(x) - delta, 0, None) + b
+    if mechanism == "gauge_bias":
+        return k * d + b
+    if mechanism == "gauge_nonlinearity":
+        return k * d + p["amplitude"] * np.tanh(K * d / p["width"]) + b
+    if mechanism.startswith("cubic"):
+        return k * d + p["k_cubic_ratio"] * K * d**3 + b
+    return K * d
+
+
+def held_out_split(t_s: np.ndarray, block_s: float = 2.0) -> np.ndarray:
+    """True for the averages of the fitting half: alternate ``block_s`` blocks of time."""
+    return (np.floor((t_s - t_s[0]) / block_s).astype(np.int64) % 2) == 0
+
+
+def _lsq(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ coef
+    return coef, float(r @ r)
+
+
+def _interval(grid: np.ndarray, rss: np.ndarray, n: int) -> tuple[float, float]:
+    """The 95 % profile-likelihood interval on a grid: where n log(RSS) rises by 3.84
+    above its minimum (Gaussian errors, their variance profiled out)."""
+    ll = n * np.log(np.maximum(rss, 1e-300))
+    ok = ll <= ll.min() + 3.84
+    return float(grid[ok].min()), float(grid[ok].max())
+
+
+def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
+    """Fit ``hyp``'s static law to the static line of ``ev`` (see the module docstring);
+    None for a mechanism that is not static or without a line."""
+    line = ev.line
+    if hyp.mechanism not in STATIC or line is None or line.d.size < 16:
+        return None
+    K = line.nominal_stiffness
+    d, m = line.d, line.m
+    t = np.arange(d.size) * line.average_s  # the averages in time order
+    fit = held_out_split(t)
+    hold = ~fit
+    df, mf = d[fit], m[fit]
+    n = int(fit.sum())
+    mech = hyp.mechanism
+    params: dict[str, float] = {}
+    intervals: dict[str, tuple[float, float]] = {}
+    if mech in ("freeplay", "freeplay_with_friction"):
+        h0 = max(hyp.parameters.get("half_width_deg", 0.01), 1e-4)
+        c0 = hyp.parameters.get("centre_deg", 0.0)
+        hw = np.linspace(0.3 * h0, 1.7 * h0, 57)
+        cs = np.linspace(c0 - 0.5 * h0, c0 + 0.5 * h0, 21)
+        best, surf = None, np.empty((hw.size, cs.size))
+        for i, h in enumerate(hw):
+            for jj, c in enumerate(cs):
+                x = df - math.radians(c)
+                z = np.sign(x) * np.clip(np.abs(x) - math.radians(h), 0, None)
+                coef, rss = _lsq(np.column_stack([z, np.ones(n)]), mf)
+                surf[i, jj] = rss
+                if best is None or rss < best[0]:
+                    best = (rss, h, c, coef)
+        # a finer grid about the best point (the interval is read on it)
+        step_h, step_c = hw[1] - hw[0], cs[1] - cs[0]
+        hw = np.linspace(max(best[1] - 3 * step_h, 1e-5), best[1] + 3 * step_h, 61)
+        cs = np.linspace(best[2] - 3 * step_c, best[2] + 3 * step_c, 25)
+        best, surf = None, np.empty((hw.size, cs.size))
+        for i, h in enumerate(hw):
+            for jj, c in enumerate(cs):
+                x = df - math.radians(c)
+                z = np.sign(x) * np.clip(np.abs(x) - math.radians(h), 0, None)
+                coef, rss = _lsq(np.column_stack([z, np.ones(n)]), mf)
+                surf[i, jj] = rss
+                if best is None or rss < best[0]:
+                    best = (rss, h, c, coef)
+        rss, h, c, coef = best
+        params = {"half_width_deg": float(h), "centre_deg": float(c),
+                  "stiffness_ratio": float(coef[0] / K), "gauge_bias": float(coef[1])}
+        intervals["half_width_deg"] = _interval(hw, surf.min(axis=1), n)
+        intervals["centre_deg"] = _interval(cs, surf.min(axis=0), n)
+        k_extra = 4
+    elif mech == "gauge_bias":
+        coef, rss = _lsq(np.column_stack([df, np.ones(n)]), mf)
+        params = {"stiffness_ratio": float(coef[0] / K), "bias": float(coef[1])}
+        k_extra = 2
+    elif mech == "gauge_nonlinearity":
+        m_span = float(np.max(np.abs(mf))) or 1.0
+        widths = np.geomspace(m_span / 200, m_span / 2, 40)
+        best, prof = None, []
+        for w in widths:
+            X = np.column_stack([df, np.tanh(K * df / w), np.ones(n)])
+            coef, rss = _lsq(X, mf)
+            prof.append(rss)
+            if best is None or rss < best[0]:
+                best = (rss, w, coef)
+        rss, w, coef = best
+        params = {"stiffness_ratio": float(coef[0] / K), "amplitude": float(coef[1]),
+                  "width": float(w), "gauge_bias": float(coef[2])}
+        intervals["width"] = _interval(widths, np.array(prof), n)
+        k_extra = 4
+    else:  # cubic
+        coef, rss = _lsq(np.column_stack([df, df**3, np.ones(n)]), mf)
+        params = {"stiffness_ratio": float(coef[0] / K), "k_cubic_ratio": float(coef[1] / K),
+                  "gauge_bias": float(coef[2])}
+        k_extra = 3
+    pred = static_law(mech, params, d[hold], K)
+    before = float(np.sqrt(np.mean((m[hold] - K * d[hold]) ** 2)))
+    after = float(np.sqrt(np.mean((m[hold] - pred) ** 2)))
+    rss0 = float(np.sum((mf - K * df) ** 2))
+    aic = n * math.log(rss0 / n) - (n * math.log(max(rss, 1e-300) / n) + 2 * k_extra)
+    split = ev.finding("restoring_line", "split")
+    return MechanismFit(mech, params, intervals, before, after,
+                        "held-out rms of the static moment", split.unit if split else "",
+                        float(aic))
