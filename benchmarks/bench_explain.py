@@ -72,7 +72,7 @@ SIM_SIZES = {
     "command_delay": (1.0, 3.0, 10.0),
 }
 TARGETS = {"half_width_deg": 0.20, "coulomb_moment": 0.30, "bias": 0.20, "k_cubic": 0.25,
-           "delay_s": 0.001}  # (the delay's target is absolute: 1 ms)
+           "frequency_hz": 0.02, "delay_s": 0.001}  # (the delay's target is absolute: 1 ms)
 
 
 @dataclass
@@ -270,6 +270,8 @@ def _param_errors(rows: list[dict]) -> dict:
             errs["bias"].append(p["bias"] / t["bias"] - 1)
         if "k_cubic_ratio" in t and "k_cubic_ratio" in p:
             errs["k_cubic"].append(p["k_cubic_ratio"] / t["k_cubic_ratio"] - 1)
+        if "frequency_hz" in t and "frequency_hz" in p:
+            errs["frequency_hz"].append(p["frequency_hz"] / t["frequency_hz"] - 1)
         if "delay_s" in t and "delay_s" in p:
             errs["delay_s"].append(p["delay_s"] - t["delay_s"])
     return errs

@@ -103,6 +103,23 @@ def _interval(grid: np.ndarray, rss: np.ndarray, n: int) -> tuple[float, float]:
     return float(grid[ok].min()), float(grid[ok].max())
 
 
+def _gap_grid(d: np.ndarray, m: np.ndarray, hw: np.ndarray, cs: np.ndarray):
+    """The dead-band law fitted at every (half-width, centre) of the grid (deg), its
+    stiffness and offset by least squares: the best (rss, half-width, centre, [K', b])
+    and the residual sum of squares over the grid."""
+    best, surf = None, np.empty((hw.size, cs.size))
+    ones = np.ones(d.size)
+    for i, h in enumerate(hw):
+        for jj, c in enumerate(cs):
+            x = d - math.radians(c)
+            z = np.sign(x) * np.clip(np.abs(x) - math.radians(h), 0, None)
+            coef, rss = _lsq(np.column_stack([z, ones]), m)
+            surf[i, jj] = rss
+            if best is None or rss < best[0]:
+                best = (rss, h, c, coef)
+    return best, surf
+
+
 def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
     """Fit ``hyp``'s static law to the static line of ``ev`` (see the module docstring);
     None for a mechanism that is not static or without a line."""
@@ -124,33 +141,23 @@ def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
         c0 = hyp.parameters.get("centre_deg", 0.0)
         hw = np.linspace(0.3 * h0, 1.7 * h0, 57)
         cs = np.linspace(c0 - 0.5 * h0, c0 + 0.5 * h0, 21)
-        best, surf = None, np.empty((hw.size, cs.size))
-        for i, h in enumerate(hw):
-            for jj, c in enumerate(cs):
-                x = df - math.radians(c)
-                z = np.sign(x) * np.clip(np.abs(x) - math.radians(h), 0, None)
-                coef, rss = _lsq(np.column_stack([z, np.ones(n)]), mf)
-                surf[i, jj] = rss
-                if best is None or rss < best[0]:
-                    best = (rss, h, c, coef)
-        # a finer grid about the best point (the interval is read on it)
+        coarse, surf0 = _gap_grid(df, mf, hw, cs)
+        # a finer grid about the best point; an interval reaching its edge is read on the
+        # coarse one instead
         step_h, step_c = hw[1] - hw[0], cs[1] - cs[0]
-        hw = np.linspace(max(best[1] - 3 * step_h, 1e-5), best[1] + 3 * step_h, 61)
-        cs = np.linspace(best[2] - 3 * step_c, best[2] + 3 * step_c, 25)
-        best, surf = None, np.empty((hw.size, cs.size))
-        for i, h in enumerate(hw):
-            for jj, c in enumerate(cs):
-                x = df - math.radians(c)
-                z = np.sign(x) * np.clip(np.abs(x) - math.radians(h), 0, None)
-                coef, rss = _lsq(np.column_stack([z, np.ones(n)]), mf)
-                surf[i, jj] = rss
-                if best is None or rss < best[0]:
-                    best = (rss, h, c, coef)
+        hw1 = np.linspace(max(coarse[1] - 3 * step_h, 1e-5), coarse[1] + 3 * step_h, 61)
+        cs1 = np.linspace(coarse[2] - 3 * step_c, coarse[2] + 3 * step_c, 25)
+        best, surf = _gap_grid(df, mf, hw1, cs1)
         rss, h, c, coef = best
         params = {"half_width_deg": float(h), "centre_deg": float(c),
                   "stiffness_ratio": float(coef[0] / K), "gauge_bias": float(coef[1])}
-        intervals["half_width_deg"] = _interval(hw, surf.min(axis=1), n)
-        intervals["centre_deg"] = _interval(cs, surf.min(axis=0), n)
+        for key, grid1, grid0, prof1, prof0 in (
+                ("half_width_deg", hw1, hw, surf.min(axis=1), surf0.min(axis=1)),
+                ("centre_deg", cs1, cs, surf.min(axis=0), surf0.min(axis=0))):
+            lo, hi = _interval(grid1, prof1, n)
+            if lo <= grid1[0] or hi >= grid1[-1]:
+                lo, hi = _interval(grid0, prof0, n)
+            intervals[key] = (lo, hi)
         k_extra = 4
     elif mech == "gauge_bias":
         coef, rss = _lsq(np.column_stack([df, np.ones(n)]), mf)
