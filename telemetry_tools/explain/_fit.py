@@ -157,7 +157,10 @@ def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
             lo, hi = _interval(grid1, prof1, n)
             if lo <= grid1[0] or hi >= grid1[-1]:
                 lo, hi = _interval(grid0, prof0, n)
-            intervals[key] = (lo, hi)
+            # (a gap's centre trades off against a gauge bias when the band is narrow: only
+            # b - K centre is well read, and the interval then spans the coarse grid)
+            best_v = params[key]
+            intervals[key] = (min(lo, best_v), max(hi, best_v))
         k_extra = 4
     elif mech == "gauge_bias":
         coef, rss = _lsq(np.column_stack([df, np.ones(n)]), mf)
