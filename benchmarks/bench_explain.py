@@ -151,9 +151,10 @@ def simulator_case(case: Case, tmp: Path) -> tuple[Path, Path, float]:
     if m == "command_delay":
         blocks = _advance_command(blocks, "excitation_cmd_deg", size * 1e-3)
         case.truth["delay_s"] = size * 1e-3
-    rec = tmp / f"{case.family}_{m}_{case.seed}.mcap"
+    # neutral names: the model's source and the recording's path say nothing of the truth
+    rec = tmp / f"case_{case.seed}.mcap"
     write_recording(rec, blocks, registry=sim.registry, metadata=sim.metadata)
-    mod = save_model(model, tmp / f"{case.family}_{m}_{case.seed}.toml")
+    mod = save_model(model, tmp / f"case_{case.seed}.toml")
     amp = max((x["amplitude_deg"] for x in sim.truth.lco_intervals), default=0.0)
     return rec, mod, amp
 
@@ -241,7 +242,7 @@ def run_case(case: Case, tmp: Path) -> dict:
         from telemetry_tools.explain._fit import held_out_split, static_law
 
         f0, line = r.fits[0], r.evidence.line
-        hold = ~held_out_split(np.arange(line.d.size) * line.average_s)
+        hold = ~held_out_split(line.t_s)
         true = static_law(case.mechanism, law, line.d[hold], line.nominal_stiffness)
         m_true = float(np.sqrt(np.mean((line.m[hold] - true) ** 2)))
         closure = {"before": f0.misfit_before, "after": f0.misfit_after, "true": m_true,

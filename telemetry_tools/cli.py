@@ -253,12 +253,13 @@ def _cmd_explain(args) -> int:
     if args.output:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "explain.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        (out / "explain.json").write_text(json.dumps(doc, indent=1, allow_nan=False),
+                                          encoding="utf-8")
         from .explain_report import write_report
 
         write_report(result, out / "explain.html", str(args.recording))
         print(f"{out / 'explain.json'}, {out / 'explain.html'}", file=sys.stderr)
-    print(json.dumps(doc, indent=1) if args.json else result.summary())
+    print(json.dumps(doc, indent=1, allow_nan=False) if args.json else result.summary())
     return 0
 
 

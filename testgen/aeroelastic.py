@@ -417,7 +417,7 @@ def _truth(a: Airframe, rng: np.random.Generator) -> Airframe:
 
 def write_case(mechanism: str, size, seed: int, directory: Path,
                plan: FlightPlan | None = None):
-    """Fly one blinded case and write ``<dir>/tg_<mechanism>_<seed>.mcap`` and its model
+    """Fly one blinded case and write ``<dir>/case_<seed>.mcap`` and its model
     file; returns (recording, model file, truth's largest surface oscillation in deg, the
     truth's parameters to compare with)."""
     import tomli_w
@@ -469,8 +469,8 @@ def write_case(mechanism: str, size, seed: int, directory: Path,
     flight = fly(a, mech, plan, seed)
     reg, blocks = blocks_of(flight, plan, seed)
     directory = Path(directory)
-    rec = directory / f"tg_{mechanism}_{seed}.mcap"
+    rec = directory / f"case_{seed}.mcap"  # neutral: the path says nothing of the truth
     write_recording(rec, blocks, registry=reg)
-    mod = directory / f"tg_{mechanism}_{seed}.toml"
+    mod = directory / f"case_{seed}.toml"
     mod.write_text(tomli_w.dumps(analyst_model_document(nominal, plan)), encoding="utf-8")
     return rec, mod, flight["max_oscillation_deg"], truth

@@ -201,3 +201,18 @@ def test_a_channel_in_another_unit_of_its_quantity_is_converted_and_an_invalid_o
              if i == k else b for i, b in enumerate(rec.blocks)]
     with pytest.raises(ValidationError, match=r"channel 'HM_ELEV_L' holds 1 invalid"):
         drive_from_blocks(m, holed, rec.registry)
+
+
+def test_timestamps_jittered_by_a_few_ns_are_no_gap(rec):
+    """A recorder that rounds its block times (a few ns either way) has no gap: the whole
+    stretch is bound, nothing left out."""
+    from telemetry_tools.blocks import Block
+
+    rng = np.random.default_rng(5)
+    jittered = [Block(b.group, b.seq, b.t0_ns + int(rng.integers(-2, 3)), b.rate_hz,
+                      b.channels, b.data) if b.group != "flight" else b for b in rec.blocks]
+    m = parse_model(_model(), "m.toml")
+    whole = drive_from_blocks(m, rec.blocks, rec.registry)
+    d = drive_from_blocks(m, jittered, rec.registry)
+    # (the jitter may move the common stretch's ends by a sample)
+    assert not d.left_out_ns and abs(d.t_ns.size - whole.t_ns.size) <= 2

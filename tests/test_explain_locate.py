@@ -52,6 +52,22 @@ def test_a_dead_band_parts_the_loaded_lines_by_2_k_delta():
     assert r.central_slope_ratio < 0.3
 
 
+@pytest.mark.parametrize("centre_deg", [0.01, 0.03])
+def test_an_off_centre_dead_band_with_a_gauge_bias_is_read_where_the_surface_floats(
+        centre_deg):
+    """The band's centre in moment is the gauge's bias (the surface floats there), not
+    the lines' mean intercept (the bias less K times the gap's centre)."""
+    t, d, rng = _history(7)
+    delta, c, b = math.radians(0.05), math.radians(centre_deg), 12.0
+    x = d - c
+    m = K * (np.clip(x - delta, 0, None) + np.clip(x + delta, None, 0)) + b
+    r = restoring_line(d, _noisy(m, rng), K, FS)
+    assert r.split == pytest.approx(2 * K * delta, rel=0.03)
+    assert r.offset == pytest.approx(b - K * c, abs=2.0)
+    assert r.band_centre == pytest.approx(b, abs=3.0)
+    assert r.central_slope_ratio < 0.3
+
+
 def test_a_gauge_bias_moves_both_intercepts_and_parts_nothing():
     t, d, rng = _history(2)
     r = restoring_line(d, _noisy(K * d + 40.0, rng), K, FS)

@@ -63,7 +63,7 @@ def test_a_flight_as_modelled_has_no_missing_physics(control):
     assert r.naming.verdict == "none", r.summary()
     # the ground run before the recording gap is left out, and said so
     assert r.left_out_ns and r.t_range_ns[0] == sim.t_flight0_ns
-    doc = json.loads(json.dumps(r.to_dict()))  # JSON-able, no NaN
+    doc = json.loads(json.dumps(r.to_dict(), allow_nan=False))  # strict JSON
     assert doc["verdict"] == "none" and doc["windows"]
 
 
@@ -77,7 +77,8 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
     # the fitted law, its profile-likelihood interval, and the held-out fit improving
     (fit,) = r.fits
     lo, hi = fit.intervals["half_width_deg"]
-    assert lo <= fit.parameters["half_width_deg"] <= hi
+    assert 0 < hi - lo < 0.2 * 0.02  # a real interval, narrower than 20 % of the gap
+    assert lo - 0.1 * 0.02 < 0.02 < hi + 0.1 * 0.02  # about the truth
     assert fit.parameters["half_width_deg"] == pytest.approx(0.02, rel=0.1)
     assert fit.improvement > 0.7 and fit.delta_aic > 10
 
@@ -194,3 +195,13 @@ def test_lco_explain_reads_a_recording_and_names_what_is_missing(control, tmp_pa
     assert main(["explain", str(rec2), "--model", "ht_clearance_lco_free"]) == 2
     err = capsys.readouterr().err
     assert "input 'command': role:excitation" in err and "hinge_moment_nm" in err
+
+
+def test_a_band_the_recording_cannot_hold_is_one_clear_error(control):
+    from telemetry_tools.errors import ValidationError
+
+    model, blocks, sim, _ = control
+    cfg = ExplainConfig.from_dict({"locate": {"band_hz": [5.0, 1500.0]}})
+    with pytest.raises(ValidationError, match=r"spectral band 5-1.5e\+03 Hz at a sample rate "
+                                              r"of 2000 Hz"):
+        explain(model, blocks, sim.registry, cfg)

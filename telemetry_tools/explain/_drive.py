@@ -136,10 +136,11 @@ def drive_from_blocks(model: LinearModel, blocks: Iterable[Block], registry: Cha
         ts = series[fastest][0]
         t = ts[(ts >= t0) & (ts <= t1)]
         step = np.diff(t)
-        if t.size > 2 and np.ptp(step) > 1:
+        if t.size > 2 and np.any(step > 1.5 * np.median(step)):
             # A gap (ground run to flight, a telemetry dropout): the model is flown on one
             # unbroken stretch, the longest; the others are reported, not lost silently.
-            cuts = np.flatnonzero(step > np.median(step) + 1) + 1
+            # (timestamps rounded to the ns jitter by a few ns: a gap is a missing sample)
+            cuts = np.flatnonzero(step > 1.5 * np.median(step)) + 1
             pieces = np.split(t, cuts)
             longest = max(range(len(pieces)), key=lambda k: pieces[k].size)
             left_out = [(int(p[0]), int(p[-1])) for k, p in enumerate(pieces) if k != longest]

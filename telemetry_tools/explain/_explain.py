@@ -57,13 +57,11 @@ class Explanation:
     fits: tuple[MechanismFit, ...] = ()
 
     def to_dict(self) -> dict:
+        """JSON-ready (strict JSON: a value that is not finite is null)."""
+        return _clean(self._dict())
+
+    def _dict(self) -> dict:
         ev = self.evidence
-
-        def clean(v):
-            if isinstance(v, float) and not math.isfinite(v):
-                return None
-            return v
-
         line = ev.line
         return {
             "model": self.model,
@@ -76,20 +74,20 @@ class Explanation:
             "pair": list(self.naming.pair),
             "text": self.naming.text,
             "hypotheses": [h.to_dict() for h in self.naming.hypotheses],
-            "findings": [{k: clean(v) for k, v in f.to_dict().items()} for f in ev.findings],
+            "findings": [f.to_dict() for f in ev.findings],
             "windows": [{"t_start_ns": w.t_start_ns, "t_end_ns": w.t_end_ns,
-                         "moment_mean": clean(w.moment_mean), "load": w.load,
-                         "load_sigma": clean(w.load_sigma), "amplitude": clean(w.amplitude),
-                         "stiffness_ratio": w.fit.psi, "stiffness_ratio_se": clean(w.fit.psi_se),
-                         "loss_factor": w.fit.eta, "loss_factor_se": clean(w.fit.eta_se),
+                         "moment_mean": w.moment_mean, "load": w.load,
+                         "load_sigma": w.load_sigma, "amplitude": w.amplitude,
+                         "stiffness_ratio": w.fit.psi, "stiffness_ratio_se": w.fit.psi_se,
+                         "loss_factor": w.fit.eta, "loss_factor_se": w.fit.eta_se,
                          "likelihood_ratio": 2 * (w.fit.nll_nominal - w.fit.nll)}
                         for w in ev.windows],
             "restoring_line": None if line is None else {
                 "nominal_stiffness": line.nominal_stiffness,
-                **{k: clean(getattr(line, k)) for k in (
+                **{k: getattr(line, k) for k in (
                     "split", "split_se", "offset", "offset_se", "slope_ratio",
                     "slope_ratio_se", "cubic_ratio", "cubic_ratio_se", "central_slope_ratio",
-                    "central_slope_ratio_se", "vibration")}},
+                    "central_slope_ratio_se", "vibration", "band_centre")}},
             "fits": [f.to_dict() for f in self.fits],
             "model_modes_hz": list(ev.model_modes_hz),
             "notes": list(ev.notes),
@@ -123,6 +121,19 @@ class Explanation:
         lines += [f"left out beyond a gap: {a / 1e9:.3f}-{b / 1e9:.3f} s"
                   for a, b in self.left_out_ns]
         return "\n".join(lines)
+
+
+def _clean(v):
+    """``v`` with every float that is not finite replaced by None, recursively."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegistry,

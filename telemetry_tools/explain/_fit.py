@@ -128,8 +128,10 @@ def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
         return None
     K = line.nominal_stiffness
     d, m = line.d, line.m
-    t = np.arange(d.size) * line.average_s  # the averages in time order
+    t = line.t_s if line.t_s is not None else np.arange(d.size) * line.average_s
     fit = held_out_split(t)
+    if fit.all() or not fit.any():
+        return None  # the line is too short to hold a half out
     hold = ~fit
     df, mf = d[fit], m[fit]
     n = int(fit.sum())

@@ -206,7 +206,10 @@ def _quiet(model: LinearModel, drive: ModelDrive, joint: Joint, rate_hz: float,
     for k in cmd:
         x = drive.u[:, k]
         ref = np.median(x)
-        tol = 1e-9 * max(float(np.max(np.abs(x))), 1e-300)
+        # at rest a recorded command holds its noise and quantisation: five times its
+        # rest scatter (the median absolute deviation, 0 for an exact zero) is not a move
+        mad = 1.4826 * float(np.median(np.abs(x - ref)))
+        tol = max(5.0 * mad, 1e-9 * max(float(np.max(np.abs(x))), 1e-300))
         moving |= np.abs(x - ref) > tol
     if not moving.any():
         return ~moving
@@ -250,7 +253,12 @@ def _band(model: LinearModel, p: Mapping[str, float], rate_hz: float) -> tuple[f
     if f.size == 0:
         raise ValidationError(f"model {model.name!r} has no oscillatory mode: nothing for a "
                               "spectral fit to compare")
-    return max(0.5 * float(f.min()), 0.5), min(2.0 * float(f.max()), 0.4 * rate_hz)
+    lo, hi = max(0.5 * float(f.min()), 0.5), min(2.0 * float(f.max()), 0.4 * rate_hz)
+    if not lo < hi:
+        raise ValidationError(f"model {model.name!r}: its lowest mode ({f.min():.3g} Hz) is "
+                              f"above 0.4 of the recording's rate ({rate_hz:.6g} Hz): nothing "
+                              "to fit; record faster or set [locate].band_hz")
+    return lo, hi
 
 
 def _mean_se(x: np.ndarray) -> tuple[float, float]:
@@ -279,6 +287,10 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     if j is None:
         raise ValidationError(f"model {model.name!r} has no joint {joint!r}; its joints are "
                               f"{[x.name for x in model.joints]}")
+    if j.displacement_unit != "rad":
+        raise ValidationError(f"joint {j.name!r} of model {model.name!r}: displacement_unit "
+                              f"{j.displacement_unit!r}; lco explain reads a joint in rad "
+                              "(a rotation): write its rows in rad")
     t = drive.t_ns
     if t.size < 2:
         raise ValidationError("the recording's bound stretch has fewer than two samples")
@@ -292,7 +304,7 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     if d is not None and m is not None:
         line = restoring_line(d, m, j.stiffness, rate, quiet=quiet, average_s=cfg.average_s,
                               margin=cfg.margin)
-    centre = line.offset if line is not None and math.isfinite(line.offset) else 0.0
+    centre = line.band_centre if line is not None else 0.0
     gauge_line = disp_line = None
     if m is not None or d is not None:
         x_pred, idx_avg = _predicted_static_moment(model, drive, j, rate, quiet, cfg.average_s)
@@ -322,6 +334,12 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     # one band for the flight (the residual spectrum averages the windows bin by bin)
     band = cfg.band_hz or _band(model, {k: float(np.median(v)) for k, v in
                                         drive.schedule.items()}, rate)
+    if not (0 < band[0] < band[1] < rate / 2) or \
+            (band[1] - band[0]) * cfg.segment_s < 3:
+        raise ValidationError(
+            f"spectral band {band[0]:.3g}-{band[1]:.3g} Hz at a sample rate of {rate:.6g} Hz "
+            f"and segments of {cfg.segment_s:g} s: the band must lie below half the rate and "
+            "hold three frequency bins; set [locate].band_hz or segment_s")
     sos = signal.butter(2, band[0], "highpass", fs=rate, output="sos")
     # the rate within the fitted band (a differentiated position sensor's noise is white
     # up to half the sample rate and would swamp it)
@@ -411,7 +429,9 @@ def _findings(line: RestoringLine | None, windows: list[WindowEvidence], cfg: Lo
     if fits:
         loaded = [w for w in fits if w.load == "loaded"]
         unloaded = [w for w in fits if w.load == "unloaded"]
-        ref = loaded or fits
+        # without a static line every window is "unknown": the fits stand for the flight
+        ref = loaded if loaded else [w for w in fits if w.load == "unknown"]
+    if fits and ref:
         psi_l, psi_l_se = _mean_se([w.fit.psi for w in ref])
         eta_l, eta_l_se = _mean_se([w.fit.eta for w in ref])
         out.append(_finding(
@@ -589,8 +609,8 @@ def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Findi
     """The largest peak of the residual spectrum seen by two outputs, as a finding: the
     measured auto-spectrum over the fitted one, averaged over windows (each ratio has mean
     1 and variance 1 / segments where the model is right)."""
-    if f.size == 0:
-        return []
+    if f.size < 3 or ratio.shape[1] < 2:
+        return []  # a mode is read where two sensors see it
     n_avg = sum(w.fit.n_segments for w in windows)
     se = 1.0 / math.sqrt(max(n_avg, 1))
     # a peak is a run of bins: smooth over three bins (the taper's width)
@@ -600,7 +620,7 @@ def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Findi
     # A mode is a structural resonance: every sensor it moves sees it. The excess counted
     # is the second sensor's at the peak (a single channel's excess is a sensor's or a
     # local effect: a surface rattling in a freeplay band, seen by its position alone).
-    second = np.sort(sm, axis=1)[:, -2] if sm.shape[1] > 1 else sm[:, 0]
+    second = np.sort(sm, axis=1)[:, -2]
     i_f = int(np.argmax(second[1:-1])) + 1
     order = np.argsort(sm[i_f])[::-1]
     f_pk = float(f[i_f])

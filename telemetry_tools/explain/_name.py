@@ -150,8 +150,7 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
     slope, cubic = F("restoring_line", "slope"), F("restoring_line", "cubic")
     central = F("restoring_line", "central_slope")
     psi_l, eta_l = F("joint_spectra", "stiffness_loaded"), F("joint_spectra", "loss_factor_loaded")
-    psi_u, eta_u = F("joint_spectra", "stiffness_unloaded"), F("joint_spectra",
-                                                                 "loss_factor_unloaded")
+    psi_u = F("joint_spectra", "stiffness_unloaded")
     psi_a = F("joint_spectra", "stiffness_vs_amplitude")
     peak = F("residual_spectrum", "peak")
     line = ev.line

@@ -75,6 +75,8 @@ class RestoringLine:
     central_slope_ratio_se: float
     d: np.ndarray
     m: np.ndarray
+    t_s: np.ndarray | None = None  # each average's start, s from the first sample
+    band_centre: float = 0.0  # the moment where the surface floats between the lines
 
 
 def _inflation(residual: np.ndarray) -> float:
@@ -138,40 +140,48 @@ def restoring_line(d: np.ndarray, m: np.ndarray, nominal_stiffness: float, rate_
     D = d[:k * n].reshape(k, n)[keep]
     M = m[:k * n].reshape(k, n)[keep]
     d_avg, m_avg = D.mean(axis=1), M.mean(axis=1)
+    t_avg = np.flatnonzero(keep) * n / rate_hz
     vib = float(np.median(M.std(axis=1))) if len(M) else 0.0
     K = float(nominal_stiffness)
     nan = float("nan")
     empty = RestoringLine(K, average_s, vib, None, None, None, nan, nan, nan, nan, nan, nan,
-                          nan, nan, nan, nan, d_avg, m_avg)
+                          nan, nan, nan, nan, d_avg, m_avg, t_avg)
     if len(d_avg) < min_averages:
         return empty
-    # The band's centre in moment: where the averages' moment is smallest in magnitude
-    # after one pass with the centre at zero (a gauge bias moves it).
     centre = 0.0
-    for _ in range(2):
+    fits = None
+    for _ in range(3):
         loaded_pos = m_avg > centre + margin * vib
         loaded_neg = m_avg < centre - margin * vib
-        cen = np.abs(m_avg - centre) <= vib
-        fits = {}
-        if loaded_pos.sum() >= min_averages and loaded_neg.sum() >= min_averages:
-            sel = loaded_pos | loaded_neg
-            # moment = c- [neg] + c+ [pos] + K' d + K3 d^3: one slope for both sides
-            X = np.column_stack([loaded_neg[sel], loaded_pos[sel], d_avg[sel],
-                                 d_avg[sel] ** 3]).astype(float)
-            scale3 = float(np.max(np.abs(d_avg[sel]))) ** 2 or 1.0
-            X[:, 3] /= scale3
-            coef, se = _lstsq(X, m_avg[sel])
-            coef[3] /= scale3
-            se[3] /= scale3
-            fits["both"] = (coef, se, sel)
-            centre = 0.5 * (coef[0] + coef[1])
-        else:
+        if loaded_pos.sum() < min_averages or loaded_neg.sum() < min_averages:
+            break
+        sel = loaded_pos | loaded_neg
+        # moment = c- [neg] + c+ [pos] + K' d + K3 d^3: one slope for both sides
+        X = np.column_stack([loaded_neg[sel], loaded_pos[sel], d_avg[sel],
+                             d_avg[sel] ** 3]).astype(float)
+        scale3 = float(np.max(np.abs(d_avg[sel]))) ** 2 or 1.0
+        X[:, 3] /= scale3
+        coef, se = _lstsq(X, m_avg[sel])
+        coef[3] /= scale3
+        se[3] /= scale3
+        fits = (coef, se, sel, loaded_pos, loaded_neg)
+        # The band's centre in moment is where the surface floats between the two loaded
+        # lines (the gauge then reads its own bias), not the lines' mean intercept (which
+        # is the bias less K times a freeplay's centre).
+        k_fit = coef[2] if coef[2] > 0 else K
+        da, db = sorted((-coef[0] / k_fit, -coef[1] / k_fit))
+        inside = (d_avg >= da) & (d_avg <= db)
+        new = float(np.median(m_avg[inside])) if inside.sum() >= 3 \
+            else 0.5 * (coef[0] + coef[1])
+        done = abs(new - centre) <= 0.1 * vib
+        centre = new
+        if done:
             break
     negative = positive = central = None
     split = split_se = offset = offset_se = nan
     slope = slope_se = cubic = cubic_se = nan
-    if "both" in fits:
-        coef, se, sel = fits["both"]
+    if fits is not None:
+        coef, se, sel, loaded_pos, loaded_neg = fits
         c_neg, c_pos, slope, cubic = coef
         split, offset = c_neg - c_pos, 0.5 * (c_neg + c_pos)
         # the two intercepts share the slope's error: their difference is nearly free of it
@@ -206,7 +216,7 @@ def restoring_line(d: np.ndarray, m: np.ndarray, nominal_stiffness: float, rate_
     return RestoringLine(K, average_s, vib, negative, central, positive, float(split),
                          float(split_se), float(offset), float(offset_se), float(slope / K),
                          float(slope_se / K), float(cubic / K), float(cubic_se / K),
-                         float(c_ratio), float(c_se), d_avg, m_avg)
+                         float(c_ratio), float(c_se), d_avg, m_avg, t_avg, float(centre))
 
 
 @dataclass(frozen=True)
