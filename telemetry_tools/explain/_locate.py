@@ -28,7 +28,7 @@ from ..errors import ConfigError, ValidationError
 from ._drive import ModelDrive
 from ._model import Joint, LinearModel
 from ._restoring import LoadLine, RestoringLine, load_line, restoring_line
-from ._whittle import WindowFit, fit_window, joint_matrices
+from ._whittle import WindowFit, fit_window, joint_matrices, transfer
 
 __all__ = ["LocateConfig", "Finding", "WindowEvidence", "Evidence", "locate",
            "joint_measurements"]
@@ -194,13 +194,19 @@ def joint_measurements(model: LinearModel, drive: ModelDrive, joint: Joint
     return d, m, "; ".join(notes)
 
 
+def _command_inputs(model: LinearModel, joint: Joint) -> list[int]:
+    """The command inputs: measured, bound to the excitation role or moving the joint
+    relative to the structure."""
+    return [k for k, i in enumerate(model.inputs) if i.measured and i.value is None and (
+        any(c == "role:excitation" for c in i.channels)
+        or (joint.displacement_input is not None and joint.displacement_input[k] != 0))]
+
+
 def _quiet(model: LinearModel, drive: ModelDrive, joint: Joint, rate_hz: float,
            settle_s: float) -> np.ndarray:
     """Samples of quiet flight: no command input (one that moves the joint relative to
     the structure, or bound to the excitation role) has moved within ``settle_s``."""
-    cmd = [k for k, i in enumerate(model.inputs) if i.measured and i.value is None and (
-        any(c == "role:excitation" for c in i.channels)
-        or (joint.displacement_input is not None and joint.displacement_input[k] != 0))]
+    cmd = _command_inputs(model, joint)
     n = drive.t_ns.size
     moving = np.zeros(n, bool)
     for k in cmd:
@@ -523,9 +529,7 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
     excited stretch."""
     from scipy import signal
 
-    cmd = [k for k, i in enumerate(model.inputs) if i.measured and i.value is None and (
-        any(c == "role:excitation" for c in i.channels)
-        or (j.displacement_input is not None and j.displacement_input[k] != 0))]
+    cmd = _command_inputs(model, j)
     if not cmd:
         return None
     k = cmd[0]
@@ -551,9 +555,7 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
             f, Puy, Puu, Pyy = f[sel], Puy[sel], Puu[sel], Pyy[sel]
             coh = np.abs(Puy) ** 2 / (Puu * Pyy)
             H_meas = Puy / Puu  # scipy's csd(u, y) is conj(U) Y: the transfer u -> y
-            n = A.shape[0]
-            H_mod = np.array([(C[o] @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - A, B[:, k])
-                               + D[o, k]) for fi in f])
+            H_mod = transfer(A, B[:, [k]], C[[o]], D[[o]][:, [k]], f)[:, 0, 0]
             ok = (coh >= 0.9) & (np.abs(H_mod) > 0)
             if ok.sum() < 4:
                 continue

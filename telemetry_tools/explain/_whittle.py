@@ -28,7 +28,7 @@ from ..errors import ValidationError
 from ._model import Joint, LinearModel
 from ._spectra import input_psd
 
-__all__ = ["joint_matrices", "transfer", "cross_spectra", "WindowFit", "fit_window",
+__all__ = ["joint_matrices", "transfer", "auto_spectra", "WindowFit", "fit_window",
            "joint_mode_hz"]
 
 
@@ -76,28 +76,15 @@ def transfer(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     return np.einsum("ij,fjk->fik", C, X) + D[None]
 
 
-def cross_spectra(y: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Welch cross-spectral matrix (one-sided, per Hz) of the columns of ``y``: (f,
-    P[f, i, j], number of segments), Hann segments overlapping by half, each detrended
-    (the static load drifting through a wind-up turn is not a random response)."""
+def auto_spectra(y: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Welch auto-spectra (one-sided, per Hz) of the columns of ``y``: (f, P[f, column],
+    number of segments), Hann segments overlapping by half, each detrended (the static
+    load drifting through a wind-up turn is not a random response)."""
     y = np.asarray(y, float)
-    N, p = y.shape
-    nperseg = min(int(nperseg), N)
-    step = nperseg // 2
-    starts = range(0, N - nperseg + 1, step)
-    win = signal.get_window("hann", nperseg)
-    scale = 1.0 / (fs * np.sum(win**2))
-    f = np.fft.rfftfreq(nperseg, 1 / fs)
-    P = np.zeros((f.size, p, p), complex)
-    k = 0
-    for a in starts:
-        seg = signal.detrend(y[a:a + nperseg], axis=0, type="linear") * win[:, None]
-        X = np.fft.rfft(seg, axis=0)
-        P += np.einsum("fi,fj->fij", X, X.conj())
-        k += 1
-    P *= scale / k
-    P[1:-1 if nperseg % 2 == 0 else None] *= 2.0
-    return f, P, k
+    nperseg = min(int(nperseg), y.shape[0])
+    f, P = signal.welch(y, fs=fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
+                        detrend="linear", axis=0)
+    return f, P, 1 + (y.shape[0] - nperseg) // (nperseg - nperseg // 2)
 
 
 def joint_mode_hz(model: LinearModel, p: Mapping[str, float], joint: Joint) -> float:
@@ -161,9 +148,9 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
         raise ValidationError(f"model {model.name!r} has no [[noise]]: a random response "
                               "cannot be compared without the spectrum that drives it")
     outs = list(outputs)
-    f, P, nseg = cross_spectra(y[:, outs], fs, nperseg)
+    f, pa, nseg = auto_spectra(y[:, outs], fs, nperseg)
     band = (f >= band_hz[0]) & (f <= band_hz[1])
-    f, P = f[band], P[band]
+    f, pa = f[band], pa[band]
     idx = [model.input_index(w.input) for w in model.noise]
     # A Welch estimate is the spectrum seen through its taper's window (a lightly damped
     # mode's peak is widened and lowered by it): the model's spectrum is put through the
@@ -174,7 +161,7 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
     noise = np.array([model.outputs[k].noise_rms / model.outputs[k].scale for k in outs])
     floor = noise**2 / (fs / 2)
     # a floor for an output the model says is noiseless: a millionth of its own spectrum
-    floor = np.where(floor > 0, floor, 1e-6 * np.real(np.einsum("fii->fi", P)).mean(0) + 1e-300)
+    floor = np.where(floor > 0, floor, 1e-6 * pa.mean(0) + 1e-300)
     f_j = joint_mode_hz(model, p, j)
     K = j.stiffness
     w_j = 2 * np.pi * f_j
@@ -198,8 +185,6 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
             if len(cache) > 256:
                 cache.pop(next(iter(cache)))
         return cache[key]
-
-    pa = np.real(np.einsum("fii->fi", P))
 
     n_out = len(outs)
 
