@@ -23,7 +23,7 @@ __all__ = ["KERNEL_MODULES", "warm_up", "uncached_kernels", "kernel_dispatchers"
 #: Modules holding numba kernels.
 KERNEL_MODULES = ("simulator._kernel", "telemetry_tools._lco_kernels",
                   "telemetry_tools._zc_kernels", "telemetry_tools._dq_kernels",
-                  "telemetry_tools._filters")
+                  "telemetry_tools._filters", "telemetry_tools.explain._kernels")
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,8 @@ def uncached_kernels() -> list[str]:
 
 
 def _lco_part() -> float:
-    """The LCO detector's kernel, on a synthetic oscillation in a 2 kHz group."""
+    """The LCO detector's kernel, on a synthetic oscillation in a 2 kHz group, and the
+    explainer's response-path kernel."""
     from .blocks import Block
     from .detector_base import FlightContext
     from .lco_detector import LcoConfig, LcoDetector
@@ -84,6 +85,16 @@ def _lco_part() -> float:
     for k in range(0, n, 200):
         det.process(Block("fast", k, int(k * 1e9 / rate), rate, chans, data[k:k + 200]))
     det.finish()
+    # the explainer's response path (a joint's moment law flown sample by sample), on the
+    # array types fly_joint passes
+    from .explain import _kernels as ek
+
+    n = 2
+    p = np.array([1.0, 0.1, 0.0])
+    ek.law_moment(ek.LAW_CUBIC, p, 0.1, 0.2)
+    ek._dot(np.ones(n), np.ones(n))
+    ek.joint_response(np.eye(n), np.zeros((8, n)), np.zeros(n), np.zeros(n), np.ones(n),
+                      np.ones(n), np.zeros(8), np.zeros(8), ek.LAW_CUBIC, p, np.zeros(n), 2)
     return time.perf_counter() - t0
 
 

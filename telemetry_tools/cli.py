@@ -232,6 +232,7 @@ def _cmd_explain(args) -> int:
     from pathlib import Path
 
     from .explain import ExplainConfig, explain
+    from .explain._response import is_deterministic
     from .sources import RecordingSource
 
     model = _load_model_or_scenario(args.model)
@@ -243,8 +244,12 @@ def _cmd_explain(args) -> int:
             raise ConfigError(f"{args.config}: {e}") from None
     src = RecordingSource(args.recording)
 
+    # a model without process noise takes the response path (candidate fits), another the
+    # spectral one (windows)
+    what = "candidate fits" if is_deterministic(model) else "spectral windows"
+
     def progress(done, total):
-        print(f"\rspectral windows {done}/{total}", end="" if done < total else "\n",
+        print(f"\r{what} {done}/{total}", end="" if done < total else "\n",
               file=sys.stderr, flush=True)
 
     result = explain(model, src, src.registry, cfg, progress=progress)

@@ -13,8 +13,8 @@ import numpy as np
 
 from .explain import Explanation
 
-__all__ = ["restoring_line_figure", "windows_figure", "residual_figure", "report_html",
-           "write_report"]
+__all__ = ["restoring_line_figure", "windows_figure", "residual_figure", "response_figures",
+           "report_html", "write_report"]
 
 
 def _go():
@@ -100,6 +100,46 @@ def residual_figure(r: Explanation):
     return fig
 
 
+def response_figures(r: Explanation) -> list:
+    """The response path's plots (a model without process noise): a held-out excerpt of
+    the first output (measured, the analyst's model, the fitted law), the held-out misfit
+    by amplitude level before and after, and the residual spectra over the measured one.
+    Empty for the statistical path."""
+    go = _go()
+    rs = r.response
+    if rs is None:
+        return []
+    best = rs.best or "fitted"
+    out = rs.outputs[0] if rs.outputs else "output"
+    f1 = go.Figure()
+    for k, (name, dash) in enumerate((("measured", None), ("analyst's model", "dot"),
+                                      (best, "dash"))):
+        f1.add_trace(go.Scatter(x=rs.excerpt_t_s, y=rs.excerpt[:, k], mode="lines",
+                                name=name, line={"dash": dash}))
+    f1.update_layout(title=f"{out} on held-out data, its largest stretch", height=380,
+                     xaxis_title="time (s)", yaxis_title=out)
+    f2 = go.Figure()
+    if rs.level_amplitude.size:
+        f2.add_trace(go.Scatter(x=rs.level_amplitude, y=100 * rs.level_nrmse_before,
+                                mode="lines+markers", name="analyst's model"))
+        f2.add_trace(go.Scatter(x=rs.level_amplitude, y=100 * rs.level_nrmse_after,
+                                mode="lines+markers", name=best))
+    f2.update_layout(title="held-out misfit by vibration amplitude (a wrong linear parameter "
+                           "is flat; a nonlinearity is not)", height=380,
+                     xaxis_title=f"joint {rs.joint!r} displacement rms",
+                     yaxis_title="NRMSE (%)", yaxis_type="log")
+    f3 = go.Figure()
+    f3.add_trace(go.Scatter(x=rs.f_hz, y=rs.residual_before, mode="lines",
+                            name="analyst's model"))
+    f3.add_trace(go.Scatter(x=rs.f_hz, y=rs.residual_after, mode="lines", name=best))
+    for f in r.evidence.model_modes_hz:
+        f3.add_vline(x=f, line_dash="dot", line_color="#888")
+    f3.update_layout(title=f"held-out residual of {out} over its measured amplitude spectrum "
+                           "(dotted: the model's modes)", height=380,
+                     xaxis_title="frequency (Hz)", yaxis_title="ratio", yaxis_type="log")
+    return [f1, f2, f3]
+
+
 def _esc(x) -> str:
     return html.escape(str(x))
 
@@ -111,7 +151,8 @@ def report_html(r: Explanation, recording: str = "") -> str:
              f"<p><b>recording</b> {_esc(recording)} &nbsp; <b>model</b> {_esc(r.model)} "
              f"&nbsp; <b>joint</b> {_esc(r.evidence.joint)} &nbsp; "
              f"{(r.t_range_ns[1] - r.t_range_ns[0]) / 1e9:.1f} s bound, "
-             f"{len(r.evidence.windows)} quiet windows, {r.elapsed_s:.1f} s</p>",
+             + (f"{len(r.evidence.windows)} quiet windows" if r.response is None else
+                "compared sample by sample") + f", {r.elapsed_s:.1f} s</p>",
              f"<p class='verdict'>{_esc(n.text)}</p>",
              "<h2>What: the mechanisms, ranked</h2>"]
     if not n.hypotheses:
@@ -131,7 +172,7 @@ def report_html(r: Explanation, recording: str = "") -> str:
                      f"<td>{f.nominal:.4g}</td><td>{f.se:.3g}</td><td>{f.z:+.1f}</td></tr>")
     parts.append("</table>")
     figs = [f for f in (restoring_line_figure(r), windows_figure(r), residual_figure(r))
-            if f is not None]
+            if f is not None] if r.response is None else response_figures(r)
     for i, fig in enumerate(figs):
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
     parts.append("<h2>How much better</h2>")
@@ -144,7 +185,7 @@ def report_html(r: Explanation, recording: str = "") -> str:
         parts.append(
             f"<p><b>{_esc(f.mechanism)}</b> fitted: "
             + ", ".join(f"{_esc(k)} = {v:.4g}" for k, v in f.parameters.items())
-            + (f" (95 % profile-likelihood intervals: {iv})" if iv else "")
+            + (f" (95 % intervals: {iv})" if iv else "")
             + f". {_esc(f.metric)} on held-out data: {f.misfit_before:.3g} with the analyst's "
             f"model, {f.misfit_after:.3g} {_esc(f.unit)} with the fitted law "
             f"({100 * f.improvement:.0f} % less); delta AIC {f.delta_aic:.1f}.</p>")

@@ -21,25 +21,31 @@ from ._fit import MechanismFit, fit_static
 from ._locate import Evidence, LocateConfig, locate
 from ._model import LinearModel
 from ._name import NameConfig, Naming, name_mechanisms
+from ._response import (ResponseConfig, ResponseEvidence, explain_response, is_deterministic,
+                        name_response, response_findings)
 
 __all__ = ["ExplainConfig", "Explanation", "explain"]
 
 
 @dataclass(frozen=True)
 class ExplainConfig:
-    """``[locate]`` and ``[name]`` settings (docs/explain.md); unknown keys are refused."""
+    """``[locate]``, ``[name]`` (the statistical path) and ``[response]`` (a model without
+    process noise, compared sample by sample) settings (docs/explain.md); unknown keys are
+    refused."""
 
     locate: LocateConfig = LocateConfig()
     name: NameConfig = NameConfig()
+    response: ResponseConfig = ResponseConfig()
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "ExplainConfig":
-        unknown = sorted(set(d) - {"locate", "name"})
+        unknown = sorted(set(d) - {"locate", "name", "response"})
         if unknown:
             raise ConfigError(f"explain configuration: unknown table(s) {unknown}; allowed: "
-                              "['locate', 'name']")
+                              "['locate', 'name', 'response']")
         return cls(LocateConfig.from_dict(d.get("locate", {})),
-                   NameConfig.from_dict(d.get("name", {})))
+                   NameConfig.from_dict(d.get("name", {})),
+                   ResponseConfig.from_dict(d.get("response", {})))
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +61,7 @@ class Explanation:
     naming: Naming
     elapsed_s: float
     fits: tuple[MechanismFit, ...] = ()
+    response: ResponseEvidence | None = None  # the response path's (a model without noise)
 
     def to_dict(self) -> dict:
         """JSON-ready (strict JSON: a value that is not finite is null)."""
@@ -89,6 +96,7 @@ class Explanation:
                     "slope_ratio_se", "cubic_ratio", "cubic_ratio_se", "central_slope_ratio",
                     "central_slope_ratio_se", "vibration", "band_centre")}},
             "fits": [f.to_dict() for f in self.fits],
+            "response": None if self.response is None else self.response.to_dict(),
             "model_modes_hz": list(ev.model_modes_hz),
             "notes": list(ev.notes),
             "elapsed_s": self.elapsed_s,
@@ -98,7 +106,8 @@ class Explanation:
         n = self.naming
         lines = [f"model {self.model!r}, joint {self.evidence.joint!r}, "
                  f"{(self.t_range_ns[1] - self.t_range_ns[0]) / 1e9:.1f} s bound "
-                 f"({len(self.evidence.windows)} quiet windows) in {self.elapsed_s:.1f} s",
+                 + (f"({len(self.evidence.windows)} quiet windows)" if self.response is None
+                    else "(compared sample by sample)") + f" in {self.elapsed_s:.1f} s",
                  f"verdict: {n.verdict}: {n.text}"]
         for h in n.hypotheses:
             params = ", ".join(f"{k} {v:.4g}" for k, v in h.parameters.items())
@@ -148,6 +157,8 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     t0 = time.perf_counter()
     drive = drive_from_blocks(model, blocks, registry)
     check_stable(model, drive.schedule)
+    if is_deterministic(model):
+        return _explain_response(model, drive, cfg, t0, progress)
     ev = locate(model, drive, cfg.locate, progress=progress)
     naming = name_mechanisms(ev, cfg.name)
     lead = naming.hypotheses[:2 if naming.verdict == "ambiguous" else 1] \
@@ -155,3 +166,32 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     fits = tuple(f for f in (fit_static(ev, h) for h in lead) if f is not None)
     return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
                        drive.left_out_ns, ev, naming, time.perf_counter() - t0, fits)
+
+
+def _explain_response(model, drive, cfg: ExplainConfig, t0: float, progress) -> Explanation:
+    """The response path: every input measured, so the outputs are compared sample by
+    sample and each candidate law fitted by output error (:mod:`._response`)."""
+    from ._locate import _modes
+
+    r = explain_response(model, drive, cfg.response, progress=progress)
+    findings = tuple(response_findings(r, cfg.locate.z_significant))
+    empty = np.zeros(0)
+    ev = Evidence(model.name, r.joint, None, (), findings, empty, np.zeros((0, 0)), (),
+                  _modes(model, drive),
+                  ("the model has no process noise: compared sample by sample (output "
+                   "error), fitted on " + ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in
+                                                     r.fit_span_s)
+                   + ", held out " + ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in r.test_span_s),))
+    naming = name_response(r, cfg.response)
+    lead = naming.hypotheses[:2 if naming.verdict == "ambiguous" else 1] \
+        if naming.verdict != "none" else ()
+    fits = []
+    for h in lead:
+        c = r.candidate(h.mechanism)
+        if c is None:
+            continue
+        fits.append(MechanismFit(c.mechanism, dict(c.parameters), dict(c.intervals),
+                                 r.linear_test_nrmse, c.test_nrmse, "held-out NRMSE", "1",
+                                 r.linear_aic - c.aic))
+    return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
+                       drive.left_out_ns, ev, naming, time.perf_counter() - t0, tuple(fits), r)

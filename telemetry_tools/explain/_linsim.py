@@ -17,7 +17,7 @@ from scipy.linalg import expm
 from ..errors import ValidationError
 from ._model import LinearModel
 
-__all__ = ["zoh", "steady_state", "LinearResponse", "simulate_linear"]
+__all__ = ["zoh", "foh", "steady_state", "LinearResponse", "simulate_linear"]
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -28,6 +28,18 @@ def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarr
     aug[:n, :n], aug[:n, n:] = A, B
     e = expm(aug * dt_s)
     return e[:n, :n], e[:n, n:]
+
+
+def foh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+    """(Phi, Gamma0, Gamma1) of x[k+1] = Phi x[k] + Gamma0 u[k] + Gamma1 (u[k+1] - u[k]) for
+    x' = A x + B u with u linear between samples (a first-order hold, exact for a ramp):
+    one matrix exponential of [[A, B, 0], [0, 0, I / dt], [0, 0, 0]]."""
+    n, m = B.shape
+    aug = np.zeros((n + 2 * m, n + 2 * m))
+    aug[:n, :n], aug[:n, n:n + m] = A, B
+    aug[n:n + m, n + m:] = np.eye(m) / dt_s
+    e = expm(aug * dt_s)
+    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
 
 
 def steady_state(A: np.ndarray, B: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -100,6 +112,11 @@ def simulate_linear(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
         raise ValidationError(f"model {model.name!r}: {bad} hold samples that are not finite "
                               "(invalid samples must be cut out or filled first)")
     tol = rel_tol * np.abs(P).max(axis=0) if names else np.zeros(0)
+    # inputs with hold = "linear" (a smooth lab excitation) ramp between samples
+    linear = np.array([i.hold == "linear" for i in model.inputs])
+    du = np.zeros_like(u)
+    if linear.any():
+        du[:-1, linear] = np.diff(u[:, linear], axis=0)
     tabled = [m for m in (model.E, model.A, model.B, model.C, model.D, model.G)
               if m is not None and m.table is not None]
 
@@ -114,11 +131,17 @@ def simulate_linear(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
             p_ref = dict(zip(names, ref))
             ref_entries = entries(p_ref)
             A, B, C, D = model.matrices(p_ref)
-            Phi, Gam = zoh(A, B, dt)
+            if linear.any():
+                Phi, Gam, Gam1 = foh(A, B, dt)
+                Gam1 = Gam1 * linear
+            else:
+                (Phi, Gam), Gam1 = zoh(A, B, dt), None
             marks.append(k)
             if k == 0:
                 x[0] = steady_state(A, B, u[0]) if x0 is None else np.asarray(x0, float)
         y[k] = C @ x[k] + D @ u[k]
         if k + 1 < N:
             x[k + 1] = Phi @ x[k] + Gam @ u[k]
+            if Gam1 is not None:
+                x[k + 1] += Gam1 @ du[k]
     return LinearResponse(t_ns, y, x, np.asarray(marks, np.int64))

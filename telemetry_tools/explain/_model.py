@@ -112,6 +112,7 @@ class ModelInput:
     channels: tuple[str, ...] = ()
     scale: float = 1.0
     value: float | None = None
+    hold: str = "zero"  # between samples: "zero" (as a recorder holds) or "linear"
 
     @property
     def measured(self) -> bool:
@@ -238,7 +239,8 @@ class LinearModel:
 _TOP = {"model", "states", "schedule", "inputs", "outputs", "matrices", "noise", "joints"}
 _MODEL = {"name", "format_version", "description"}
 _STATES = {"names", "units"}
-_INPUT = {"name", "unit", "channels", "scale", "value"}
+_INPUT = {"name", "unit", "channels", "scale", "value", "hold"}
+HOLDS = ("zero", "linear")
 _OUTPUT = {"name", "unit", "channel", "scale", "noise_rms"}
 _NOISE = {"input", "spectrum", "sigma", "length_m", "airspeed", "psd"}
 _JOINT = {"name", "displacement", "rate", "feedback", "output_feedback", "stiffness",
@@ -362,8 +364,12 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
             raise ConfigError(f"{f}: input {i['name']!r} has a constant value {value} and "
                               f"also {'channels ' + str(list(ch)) if ch else 'a scale'}; a "
                               "constant is its value alone")
+        hold = i.get("hold", "zero")
+        if hold not in HOLDS:
+            raise ConfigError(f"{f}: input {i['name']!r}: hold = {hold!r}; it is one of "
+                              f"{list(HOLDS)}")
         inputs.append(ModelInput(str(i["name"]), str(i["unit"]), ch, float(i.get("scale", 1.0)),
-                                 None if value is None else float(value)))
+                                 None if value is None else float(value), str(hold)))
     _unique(f, "input", [i.name for i in inputs])
     outputs = []
     for k, o in enumerate(doc["outputs"]):
@@ -480,7 +486,8 @@ def model_document(model: LinearModel) -> dict:
         "schedule": {v.name: dict(v.powers) for v in model.schedule},
         "inputs": [{"name": i.name, "unit": i.unit, "value": i.value} if i.value is not None
                    else {"name": i.name, "unit": i.unit, "channels": list(i.channels),
-                         "scale": i.scale} for i in model.inputs],
+                         "scale": i.scale, **({"hold": i.hold} if i.hold != "zero" else {})}
+                   for i in model.inputs],
         "outputs": [{"name": o.name, "unit": o.unit, "channel": o.channel, "scale": o.scale,
                      "noise_rms": o.noise_rms} for o in model.outputs],
         "matrices": {k: _matrix_doc(getattr(model, k)) for k in ("A", "B", "C", "D")},

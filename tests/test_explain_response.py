@@ -1,0 +1,244 @@
+"""The response path of ``lco explain`` (a model without process noise, compared sample by
+sample): the first-order hold against the closed form, the moment-law kernel against an
+independent integrator (scipy's DOP853), each law named and sized on records integrated
+by that independent integrator, a control with only linear errors, and the Silverbox
+benchmark (Wigren & Schoukens, ECC 2013): a cubic spring, held-out NRMSE <= 1 %."""
+
+from __future__ import annotations
+
+import gzip
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from telemetry_tools.errors import ConfigError, ValidationError
+from telemetry_tools.explain import ExplainConfig, explain, load_model, simulate_linear
+from telemetry_tools.explain._drive import ModelDrive
+from telemetry_tools.explain._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION
+from telemetry_tools.explain._response import (ResponseConfig, explain_response, fly_joint,
+                                               joint_system, name_response)
+
+ROOT = Path(__file__).resolve().parents[1]
+F_HZ, ZETA, RATE_HZ, DURATION_S = 8.0, 0.03, 200.0, 12.0
+W = 2 * np.pi * F_HZ
+K, C = W * W, 2 * ZETA * W
+
+
+def oscillator_model(tmp_path: Path, k: float, c: float, hold: str = "linear"):
+    """x'' + c x' + k x = u (unit mass), y = x; the spring is the joint."""
+    text = f'''
+[model]
+name = "oscillator"
+[states]
+names = ["x", "v"]
+[[inputs]]
+name = "u"
+unit = "N"
+channels = ["force"]
+hold = "{hold}"
+[[outputs]]
+name = "y"
+unit = "m"
+channel = "disp"
+[matrices.A]
+const = [[0.0, 1.0], [{-k!r}, {-c!r}]]
+[matrices.B]
+const = [[0.0], [1.0]]
+[matrices.C]
+const = [[1.0, 0.0]]
+[[joints]]
+name = "spring"
+displacement = [1.0, 0.0]
+rate = [0.0, 1.0]
+feedback = [0.0, -1.0]
+stiffness = {k!r}
+damping = {c!r}
+displacement_unit = "m"
+moment_unit = "N"
+'''
+    p = tmp_path / f"osc_{hold}.toml"
+    p.write_text(text, encoding="utf-8")
+    return load_model(p)
+
+
+def multisine(n: int, seed: int, rms: float = 1.0) -> np.ndarray:
+    """A random-phase multisine, 1-20 Hz, on n samples at RATE_HZ, faded in."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / RATE_HZ
+    f = np.arange(1.0, 20.0, 0.25)
+    u = np.sum(np.sin(2 * np.pi * f[:, None] * t[None] + rng.uniform(0, 2 * np.pi, f.size)[:,
+                                                                                        None]),
+               axis=0)
+    # faded in over 1 s: every simulator starts at rest at zero
+    u = u * np.clip(t, 0.0, 1.0) ** 2
+    return rms * u / np.sqrt(np.mean(u**2))
+
+
+def integrate(u: np.ndarray, restoring, damping=lambda v: C * v) -> np.ndarray:
+    """x'' + damping(x') + restoring(x) = u(t), u linear between samples, by DOP853: an
+    integrator that shares nothing with the kernel."""
+    n = u.size
+    t = np.arange(n) / RATE_HZ
+    uu, du = u.tolist(), np.diff(u, append=u[-1]).tolist()
+
+    def rhs(tt, s):  # plain floats: the reference's cost is its Python calls
+        i = min(int(tt * RATE_HZ), n - 1)
+        x, v = float(s[0]), float(s[1])
+        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - damping(v) - restoring(x)]
+
+    sol = solve_ivp(rhs, (0, t[-1]), [0.0, 0.0], method="DOP853", t_eval=t, rtol=1e-8,
+                    atol=1e-11, max_step=0.5 / RATE_HZ)
+    return sol.y[0]
+
+
+def drive_of(u: np.ndarray, y: np.ndarray) -> ModelDrive:
+    t_ns = np.round(np.arange(u.size) * 1e9 / RATE_HZ).astype(np.int64)
+    return ModelDrive(t_ns, u[:, None], y[:, None], {}, {"u": "force", "y": "disp"})
+
+
+def test_a_linear_hold_is_exact_for_a_ramp_and_the_two_simulators_agree(tmp_path):
+    m_lin, m_zoh = oscillator_model(tmp_path, K, C), oscillator_model(tmp_path, K, C, "zero")
+    n = 400
+    u = multisine(n, seed=1)
+    t_ns = np.round(np.arange(n) * 1e9 / RATE_HZ).astype(np.int64)
+    for m in (m_lin, m_zoh):
+        a = simulate_linear(m, t_ns, u[:, None]).y[:, 0]  # both from rest under u[0]
+        b = fly_joint(joint_system(m, m.joints[0], {}), u[:, None], 1 / RATE_HZ)[0][:, 0]
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    # the ramp: x'' = t from rest is t^3 / 6 exactly (no spring, no damping)
+    m0 = oscillator_model(tmp_path, 0.0, 0.0)
+    tt = np.arange(50) / RATE_HZ
+    y = simulate_linear(m0, (tt * 1e9).round().astype(np.int64), tt[:, None],
+                        x0=np.zeros(2)).y[:, 0]
+    np.testing.assert_allclose(y, tt**3 / 6, rtol=1e-9, atol=1e-15)
+    assert load_model(tmp_path / "osc_linear.toml").inputs[0].hold == "linear"
+    bad = (tmp_path / "osc_linear.toml").read_text().replace('hold = "linear"', 'hold = "cubic"')
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(ConfigError, match="hold = 'cubic'"):
+        load_model(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction"])
+def test_the_kernel_matches_an_independent_integrator(tmp_path, law):
+    m = oscillator_model(tmp_path, K, C)
+    u = multisine(int(4 * RATE_HZ), seed=2)
+    y_lin = integrate(u, lambda x: K * x)
+    s = float(np.std(y_lin))
+    v_s = 0.02 * float(np.std(np.gradient(y_lin, 1 / RATE_HZ)))
+    if law == "cubic":
+        k3 = 0.1 * K / s**2  # the cubic's stiffness at the rms a third of the spring's
+        truth = integrate(u, lambda x: K * x + k3 * x**3)
+        code, p = LAW_CUBIC, [k3, 0, 0]
+    elif law == "freeplay":
+        d = 0.3 * s
+        truth = integrate(u, lambda x: K * (x - max(-d, min(d, x))))
+        code, p = LAW_FREEPLAY, [K, d, 0.0]
+    else:
+        F = 0.2 * K * s
+        truth = integrate(u, lambda x: K * x, lambda v: C * v + F * math.tanh(v / v_s))
+        code, p = LAW_FRICTION, [F, v_s, 0.0]
+    y = fly_joint(joint_system(m, m.joints[0], {}), u[:, None], 1 / RATE_HZ, code,
+                  np.array(p, float))[0][:, 0]
+    # second order at 25 samples a period: well under the mechanism's own effect
+    err = np.sqrt(np.mean((y - truth) ** 2)) / np.sqrt(np.mean((truth - y_lin) ** 2))
+    assert err < 0.03, err
+
+
+def _case(law: str, seed: int):
+    """A record integrated by DOP853 with the law, and what the law's parameter is."""
+    n = int(DURATION_S * RATE_HZ)
+    u = multisine(n, seed)
+    s = float(np.std(integrate(u[: n // 4], lambda x: K * x)))
+    rng = np.random.default_rng(seed + 100)
+    if law == "cubic":
+        k3 = 0.08 * K / s**2
+        y, truth = integrate(u, lambda x: K * x + k3 * x**3), ("cubic_stiffness", k3)
+    elif law == "freeplay":
+        d = 0.2 * s
+        y, truth = integrate(u, lambda x: K * (x - max(-d, min(d, x)))), ("half_width", d)
+    elif law == "friction":
+        F = 0.05 * K * s
+        v_s = 0.01 * s * W
+        y = integrate(u, lambda x: K * x, lambda v: C * v + F * math.tanh(v / v_s))
+        truth = ("friction_level", F)
+    else:
+        y, truth = integrate(u, lambda x: K * x), None
+    return u, y + 0.002 * s * rng.standard_normal(n), truth
+
+
+@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction", "control"])
+def test_each_law_is_named_and_sized_on_independently_integrated_records(tmp_path, law):
+    u, y, truth = _case(law, seed=7)
+    # the analyst's model: the joint 3 % too stiff, its damping 15 % off
+    model = oscillator_model(tmp_path, 1.03 * K, 0.85 * C)
+    cfg = ResponseConfig()
+    ev = explain_response(model, drive_of(u, y), cfg)
+    naming = name_response(ev, cfg)
+    if law == "control":
+        # only linear errors: the null explains them, no law is named
+        assert naming.verdict == "mechanism" and naming.top == "linear_parameters", naming.text
+        null = ev.candidate("linear_parameters")
+        assert null.parameters["stiffness_change"] == pytest.approx(-0.03 * K, rel=0.1)
+        assert null.test_nrmse < 0.02
+        return
+    want = {"cubic": "cubic_hardening"}.get(law, law)
+    assert naming.verdict == "mechanism" and naming.top == want, naming.text
+    c = ev.candidate(want)
+    name, value = truth
+    assert c.parameters[name] == pytest.approx(value, rel=0.15), (name, c.parameters)
+    assert c.test_nrmse < 0.3 * ev.candidate("linear_parameters").test_nrmse
+
+
+def test_response_settings_refuse_what_they_do_not_know():
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['fit'\]"):
+        ExplainConfig.from_dict({"response": {"fit": 1}})
+    with pytest.raises(ConfigError, match=r"\[response\].fit_s"):
+        ResponseConfig.from_dict({"fit_s": [[3, 1]]})
+    with pytest.raises(ConfigError, match=r"\[response\].blocks"):
+        ResponseConfig.from_dict({"blocks": 1.5})
+    assert ResponseConfig.from_dict({"test_s": [[0, 1.5]]}).test_s == ((0.0, 1.5),)
+
+
+def test_held_out_stretches_outside_the_record_are_a_clear_error(tmp_path):
+    u = multisine(400, seed=3)
+    model = oscillator_model(tmp_path, K, C)
+    y = u / K
+    with pytest.raises(ValidationError, match="held-out samples"):
+        explain_response(model, drive_of(u, y), ResponseConfig(test_s=((500.0, 600.0),)))
+
+
+def test_silverbox_names_its_cubic_spring_and_reaches_published_accuracy(tmp_path):
+    """Silverbox (Wigren & Schoukens, ECC 2013), an electronic Duffing oscillator, with the
+    shipped best linear model (docs/realdata/): a hardening cubic spring named, the arrow's
+    held-out NRMSE from 27 % to <= 1 % (published nonlinear models: 0.4-1.1 %). The fit
+    uses the first 63 s of the multisine part (the README's command fits all of it, with
+    the same result to 0.01 %), to keep the test short."""
+    import tomllib
+
+    from telemetry_tools.convert import convert
+    from telemetry_tools.sources import RecordingSource
+
+    csv = tmp_path / "silverbox_SNLS80mV.csv"
+    csv.write_bytes(gzip.decompress(
+        (ROOT / "tests" / "data" / "realdata" / "silverbox_SNLS80mV.csv.gz").read_bytes()))
+    list(convert([csv], tmp_path / "sb.mcap", units=ROOT / "docs" / "import" / "silverbox.toml",
+                 rate_hz=610.35))
+    src = RecordingSource(tmp_path / "sb.mcap")
+    blocks = [b for b in src if b.t0_ns < 131e9]
+    doc = tomllib.loads((ROOT / "docs" / "realdata" / "silverbox_explain.toml").read_text())
+    doc["response"]["fit_s"] = [[doc["response"]["fit_s"][0][0], 130.0]]
+    model = load_model(ROOT / "docs" / "realdata" / "silverbox_linear.toml")
+    r = explain(model, blocks, src.registry, ExplainConfig.from_dict(doc))
+    assert r.naming.verdict == "mechanism" and r.naming.top == "cubic_hardening", r.naming.text
+    rs = r.response
+    assert rs.linear_test_nrmse > 0.2
+    assert rs.candidate("cubic_hardening").test_nrmse <= 0.01
+    # the other laws do not come close, and the misfit's dependence on amplitude is seen
+    assert min(rs.candidate(m).test_nrmse for m in ("friction", "freeplay")) > 0.1
+    assert r.evidence.finding("response", "misfit_vs_amplitude").significant
+    assert r.fits and r.fits[0].improvement > 0.95
+    doc = r.to_dict()
+    assert doc["response"]["best"] == "cubic_hardening" and doc["top"] == "cubic_hardening"
