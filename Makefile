@@ -62,3 +62,4 @@ bench: $(DEV)
 	$(PY) benchmarks/bench_throughput.py
 	$(PY) benchmarks/bench_detection.py
 	$(PY) benchmarks/bench_monitor.py
+	$(PY) benchmarks/bench_realdata.py
