@@ -263,7 +263,16 @@ def _cmd_explain(args) -> int:
         from .explain_report import write_report
 
         write_report(result, out / "explain.html", str(args.recording))
-        print(f"{out / 'explain.json'}, {out / 'explain.html'}", file=sys.stderr)
+        written = [out / "explain.json", out / "explain.html"]
+        if result.response is not None and result.fits:
+            # the response path's leading fit, written into the analyst's model
+            from .explain import augmented_model, save_model
+
+            rs = result.response
+            fit = rs.candidate(result.fits[0].mechanism)
+            written.append(save_model(augmented_model(
+                model, fit, rs.joint, rs.friction_smoothing_rate), out / "model_fitted.toml"))
+        print(", ".join(str(p) for p in written), file=sys.stderr)
     print(json.dumps(doc, indent=1, allow_nan=False) if args.json else result.summary())
     return 0
 

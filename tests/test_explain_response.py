@@ -6,6 +6,7 @@ benchmark (Wigren & Schoukens, ECC 2013): a cubic spring, held-out NRMSE <= 1 %.
 
 from __future__ import annotations
 
+import functools
 import gzip
 import math
 from pathlib import Path
@@ -15,11 +16,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from telemetry_tools.errors import ConfigError, ValidationError
-from telemetry_tools.explain import ExplainConfig, explain, load_model, simulate_linear
+from telemetry_tools.explain import (ExplainConfig, augmented_model, explain, fly_model,
+                                    load_model, save_model, simulate_linear)
 from telemetry_tools.explain._drive import ModelDrive
 from telemetry_tools.explain._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION
-from telemetry_tools.explain._response import (ResponseConfig, explain_response, fly_joint,
-                                               joint_system, name_response)
+from telemetry_tools.explain._response import (ResponseConfig, _split, explain_response,
+                                               fly_joint, joint_system, name_response)
 
 ROOT = Path(__file__).resolve().parents[1]
 F_HZ, ZETA, RATE_HZ, DURATION_S = 8.0, 0.03, 200.0, 12.0
@@ -147,6 +149,7 @@ def test_the_kernel_matches_an_independent_integrator(tmp_path, law):
     assert err < 0.03, err
 
 
+@functools.lru_cache(maxsize=None)  # the naming and the write-back tests share the records
 def _case(law: str, seed: int):
     """A record integrated by DOP853 with the law, and what the law's parameter is."""
     n = int(DURATION_S * RATE_HZ)
@@ -190,6 +193,41 @@ def test_each_law_is_named_and_sized_on_independently_integrated_records(tmp_pat
     name, value = truth
     assert c.parameters[name] == pytest.approx(value, rel=0.15), (name, c.parameters)
     assert c.test_nrmse < 0.3 * ev.candidate("linear_parameters").test_nrmse
+
+
+@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction"])
+def test_the_fitted_law_written_into_the_model_flies_as_it_was_fitted(tmp_path, law):
+    u, y, _ = _case(law, seed=7)
+    model = oscillator_model(tmp_path, 1.03 * K, 0.85 * C)
+    drive = drive_of(u, y)
+    ev = explain_response(model, drive)
+    c = ev.candidate({"cubic": "cubic_hardening"}.get(law, law))
+    path = save_model(augmented_model(model, c, smoothing_rate=ev.friction_smoothing_rate),
+                      tmp_path / "fitted.toml")
+    back = load_model(path)
+    assert back.joints[0].law.kind == law
+    assert back.joints[0].stiffness == pytest.approx(1.03 * K + c.parameters["stiffness_change"])
+    out = fly_model(back, drive.t_ns, drive.u)[:, 0]
+    _, test, _, _ = _split(drive.t_ns / 1e9, ResponseConfig())
+    nrmse = np.sqrt(np.mean((out - y)[test] ** 2) / np.mean(y[test] ** 2))
+    assert nrmse == pytest.approx(c.test_nrmse, rel=1e-6)
+    # and explain refuses it: it takes the analyst's model before the mechanism
+    with pytest.raises(ValidationError, match="already carry a law"):
+        explain(back, [], None)
+
+
+def test_a_joint_law_in_a_model_file_is_checked(tmp_path):
+    oscillator_model(tmp_path, K, C)
+    base = (tmp_path / "osc_linear.toml").read_text()
+    for law, match in (('kind = "gap"', "kind = 'gap'"),
+                       ('kind = "cubic"', r"missing \['cubic_stiffness'\]"),
+                       ('kind = "freeplay"\nhalf_width = -1.0', "half_width = -1.0"),
+                       ('kind = "friction"\nlevel = 1.0\nsmoothing_rate = 0.0',
+                        "smoothing_rate = 0.0"),
+                       ('kind = "cubic"\ncubic_stiffness = 1.0\nspring = 2.0', "spring")):
+        (tmp_path / "law.toml").write_text(base + "[joints.law]\n" + law + "\n")
+        with pytest.raises(ConfigError, match=match):
+            load_model(tmp_path / "law.toml")
 
 
 def test_response_settings_refuse_what_they_do_not_know():

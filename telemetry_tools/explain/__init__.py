@@ -3,7 +3,10 @@
 The pure core of ``lco explain`` (issue 12): :func:`explain` binds the analyst's model to a
 recording, locates where they differ (:func:`locate`: the joint's static restoring-force
 line, windowed spectral fits of its stiffness and damping by load, the residual
-spectrum) and names the mechanism (:func:`name_mechanisms`). It holds the analyst's linear
+spectrum) and names the mechanism (:func:`name_mechanisms`); a model without process
+noise is compared sample by sample instead and each joint law fitted by output error
+(:func:`explain_response`), the fitted law written into the model (:func:`augmented_model`)
+and flown (:func:`fly_model`). It holds the analyst's linear
 model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
 flight condition, inputs and outputs bound to recorded channels, process and measurement
 noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
@@ -16,11 +19,15 @@ from ._explain import ExplainConfig, Explanation, explain
 from ._locate import Evidence, Finding, LocateConfig, WindowEvidence, locate
 from ._name import MECHANISMS, Hypothesis, NameConfig, Naming, name_mechanisms
 from ._spectra import input_psd, output_psd
-from ._linsim import LinearResponse, simulate_linear, steady_state, zoh
+from ._linsim import LinearResponse, foh, simulate_linear, steady_state, zoh
+from ._response import (CandidateFit, ResponseConfig, ResponseEvidence, augmented_model,
+                        explain_response, fly_model)
 from ._model import (
     FORMAT_VERSION,
     SCHEDULE_QUANTITIES,
+    LAW_KINDS,
     Joint,
+    JointLaw,
     LinearModel,
     ModelInput,
     ModelOutput,
@@ -51,6 +58,8 @@ __all__ = [
     "FORMAT_VERSION",
     "SCHEDULE_QUANTITIES",
     "Joint",
+    "JointLaw",
+    "LAW_KINDS",
     "LinearModel",
     "LinearResponse",
     "ModelDrive",
@@ -71,4 +80,11 @@ __all__ = [
     "simulate_linear",
     "steady_state",
     "zoh",
+    "foh",
+    "CandidateFit",
+    "ResponseConfig",
+    "ResponseEvidence",
+    "augmented_model",
+    "explain_response",
+    "fly_model",
 ]

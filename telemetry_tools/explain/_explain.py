@@ -15,7 +15,7 @@ import numpy as np
 
 from ..blocks import Block
 from ..channels import ChannelRegistry
-from ..errors import ConfigError
+from ..errors import ConfigError, ValidationError
 from ._drive import check_stable, drive_from_blocks
 from ._fit import MechanismFit, fit_static
 from ._locate import Evidence, LocateConfig, locate
@@ -155,6 +155,12 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     unstable model, invalid samples), each naming what is missing."""
     cfg = config or ExplainConfig()
     t0 = time.perf_counter()
+    lawful = [j.name for j in model.joints if j.law is not None]
+    if lawful:
+        raise ValidationError(
+            f"model {model.name!r}: joint(s) {lawful} already carry a law; explain compares "
+            "a recording with the analyst's model before a mechanism is added (fly an "
+            "augmented model with telemetry_tools.explain.fly_model)")
     drive = drive_from_blocks(model, blocks, registry)
     check_stable(model, drive.schedule)
     if is_deterministic(model):

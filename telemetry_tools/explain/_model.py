@@ -29,6 +29,8 @@ __all__ = [
     "ModelOutput",
     "ProcessNoise",
     "Joint",
+    "JointLaw",
+    "LAW_KINDS",
     "LinearModel",
     "load_model",
     "parse_model",
@@ -146,6 +148,22 @@ class ProcessNoise:
     psd: float | None = None
 
 
+#: A joint law's kinds and their parameters (``[joints.law]``), each in the joint's units.
+LAW_KINDS = {"cubic": ("cubic_stiffness",), "freeplay": ("half_width", "centre"),
+             "friction": ("level", "smoothing_rate")}
+
+
+@dataclass(frozen=True)
+class JointLaw:
+    """A mechanism in a joint, replacing part of its nominal moment k d + c d' (docs/
+    model_format.md): ``cubic`` adds cubic_stiffness d^3; ``freeplay`` makes the moment
+    k (x - half_width sign x) outside the gap and 0 inside, x = d - centre; ``friction``
+    adds level tanh(d' / smoothing_rate)."""
+
+    kind: str
+    parameters: Mapping[str, float]
+
+
 @dataclass(frozen=True, eq=False)  # holds arrays: identity, not value, equality
 class Joint:
     """A joint in linear-fractional form. Its relative displacement and rate are read from
@@ -168,6 +186,7 @@ class Joint:
     rate_input: np.ndarray | None = None  # (m,)
     displacement_unit: str = "rad"
     moment_unit: str = "N·m"
+    law: JointLaw | None = None  # a mechanism fitted into the joint (lco explain writes it)
 
     def relative(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(displacement, rate) of the joint for states ``x`` and inputs ``u`` (one sample
@@ -244,7 +263,8 @@ HOLDS = ("zero", "linear")
 _OUTPUT = {"name", "unit", "channel", "scale", "noise_rms"}
 _NOISE = {"input", "spectrum", "sigma", "length_m", "airspeed", "psd"}
 _JOINT = {"name", "displacement", "rate", "feedback", "output_feedback", "stiffness",
-          "damping", "displacement_input", "rate_input", "displacement_unit", "moment_unit"}
+          "damping", "displacement_input", "rate_input", "displacement_unit", "moment_unit",
+          "law"}
 _MATRIX = {"const", "terms", "table_variable", "table_at", "table"}
 
 
@@ -459,12 +479,35 @@ def parse_model(doc: Mapping, source: str = "<model>") -> LinearModel:
             float(j.get("damping", 0.0)),
             _array(f, f"{where}.rate_input", j["rate_input"], (m,))
             if "rate_input" in j else None,
-            str(j.get("displacement_unit", "rad")), str(j.get("moment_unit", "N·m"))))
+            str(j.get("displacement_unit", "rad")), str(j.get("moment_unit", "N·m")),
+            _law(f, where, j["law"]) if "law" in j else None))
     _unique(f, "joint", [j.name for j in joints])
     model = LinearModel(str(head["name"]), states, units, tuple(inputs), tuple(outputs),
                         tuple(schedule), A, B, C, D, tuple(noise), tuple(joints), f,
                         MappingProxyType({"description": head.get("description", "")}), E, G)
     return model
+
+
+def _law(f: str, where: str, t: object) -> JointLaw:
+    if not isinstance(t, dict) or t.get("kind") not in LAW_KINDS:
+        kind = t.get("kind") if isinstance(t, dict) else t
+        raise ConfigError(f"{f}: {where}.law: kind = {kind!r}; it is one of "
+                          f"{sorted(LAW_KINDS)}")
+    names = LAW_KINDS[t["kind"]]
+    t = _keys(f, f"{where}.law", t, {"kind", *names},
+              {"kind", *(n for n in names if n != "centre")})
+    params = {}
+    for n in names:
+        v = t.get(n, 0.0)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigError(f"{f}: {where}.law.{n} = {v!r}: must be a finite number")
+        params[n] = float(v)
+    for n in ("half_width", "smoothing_rate", "level"):
+        if n in params and params[n] < 0 or (n == "smoothing_rate" and n in params
+                                             and params[n] == 0):
+            raise ConfigError(f"{f}: {where}.law.{n} = {params[n]!r}: must be "
+                              + ("positive" if n == "smoothing_rate" else "0 or more"))
+    return JointLaw(str(t["kind"]), MappingProxyType(params))
 
 
 def _matrix_doc(m: ScheduledMatrix) -> dict:
@@ -513,6 +556,8 @@ def model_document(model: LinearModel) -> dict:
             **({"displacement_input": j.displacement_input.tolist()}
                if j.displacement_input is not None else {}),
             **({"rate_input": j.rate_input.tolist()} if j.rate_input is not None else {}),
+            **({"law": {"kind": j.law.kind, **dict(j.law.parameters)}}
+               if j.law is not None else {}),
             } for j in model.joints]
     return doc
 

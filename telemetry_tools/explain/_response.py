@@ -19,7 +19,7 @@ Pure: a :class:`~telemetry_tools.explain.ModelDrive` in, frozen results out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping
 
 import numpy as np
@@ -30,11 +30,11 @@ from ..errors import ConfigError, ValidationError
 from ._drive import ModelDrive
 from ._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION, LAW_NONE, joint_response
 from ._linsim import foh, steady_state, zoh
-from ._model import Joint, LinearModel
+from ._model import Joint, JointLaw, LinearModel, ScheduledMatrix
 
 __all__ = ["ResponseConfig", "CandidateFit", "ResponseEvidence", "JointSystem",
            "joint_system", "fly_joint", "explain_response", "is_deterministic",
-           "response_findings", "name_response"]
+           "response_findings", "name_response", "augmented_model", "fly_model", "law_code"]
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,9 @@ class ResponseEvidence:
     excerpt_t_s: np.ndarray
     excerpt: np.ndarray  # samples x 3: measured, linear, fitted (first output)
     linear_aic: float = float("nan")
+    displacement_rms: float = float("nan")  # the joint's, in the analyst's model
+    rate_rms: float = float("nan")
+    friction_smoothing_rate: float = float("nan")  # v_s of the friction law fitted
     best: str = ""
     fit_span_s: tuple[tuple[float, float], ...] = ()
     test_span_s: tuple[tuple[float, float], ...] = ()
@@ -151,6 +154,8 @@ class ResponseEvidence:
                 "linear_fit_nrmse": self.linear_fit_nrmse,
                 "linear_test_nrmse": self.linear_test_nrmse, "linear_aic": self.linear_aic,
                 "correlation_samples": self.correlation_samples, "best": self.best,
+                "displacement_rms": self.displacement_rms, "rate_rms": self.rate_rms,
+                "friction_smoothing_rate": self.friction_smoothing_rate,
                 "fit_span_s": [list(s) for s in self.fit_span_s],
                 "test_span_s": [list(s) for s in self.test_span_s],
                 "candidates": [c.to_dict() for c in self.candidates],
@@ -484,7 +489,9 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     e = pr.residual(y_lin, fit)
     aic_lin = (n_fit / tau) * math.log(float(e @ e) / n_fit)
     return ResponseEvidence(j.name, tuple(o.name for o in model.outputs), lin_fit, lin_test,
-                            tuple(cands), tau, *ev, linear_aic=aic_lin, best=best.mechanism,
+                            tuple(cands), tau, *ev, linear_aic=aic_lin, displacement_rms=d_rms,
+                            rate_rms=r_rms, friction_smoothing_rate=cfg.friction_smoothing * r_rms,
+                            best=best.mechanism,
                             fit_span_s=fit_spans, test_span_s=test_spans)
 
 
@@ -687,3 +694,96 @@ def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
     return Naming("none", tuple(ranked) + (null_h,),
                   f"no missing physics: no candidate lowers the held-out misfit "
                   f"({100 * lin:.2f} %) by {100 * cfg.min_gain:.0f} % of what the null leaves")
+
+
+
+# -- the augmented model: written back, flown -------------------------------------------------
+
+def law_code(law: JointLaw | None, stiffness: float) -> tuple[int, np.ndarray | None]:
+    """The kernel's law code and parameters for a model file's joint law."""
+    if law is None:
+        return LAW_NONE, None
+    p = law.parameters
+    if law.kind == "cubic":
+        return LAW_CUBIC, np.array([p["cubic_stiffness"], 0.0, 0.0])
+    if law.kind == "freeplay":
+        return LAW_FREEPLAY, np.array([stiffness, p["half_width"], p.get("centre", 0.0)])
+    return LAW_FRICTION, np.array([p["level"], p["smoothing_rate"], 0.0])
+
+
+def _plus(m: ScheduledMatrix, delta: np.ndarray) -> ScheduledMatrix:
+    """``m`` with a constant ``delta`` added wherever it is flown."""
+    if m.table is not None:
+        return replace(m, table=m.table + delta[None])
+    return replace(m, const=m.const + delta)
+
+
+def augmented_model(model: LinearModel, fit: CandidateFit, joint: str | None = None,
+                    smoothing_rate: float | None = None) -> LinearModel:
+    """``model`` with a fitted candidate written in: the joint's stiffness and damping
+    changed in the matrices (its feedback column times the change of its moment, in E x'
+    and in the outputs that measure it) and in the joint, and the law in the joint's
+    ``law`` (docs/model_format.md). ``smoothing_rate``: friction's v_s, which the fit held
+    fixed (``friction_smoothing`` times the rate's rms)."""
+    j = model.joints[0] if joint is None else next(x for x in model.joints if x.name == joint)
+    pp = fit.parameters
+    dk, dc = float(pp.get("stiffness_change", 0.0)), float(pp.get("damping_change", 0.0))
+    row = dk * j.displacement + dc * j.rate
+    m = len(model.inputs)
+    row_u = np.zeros(m)
+    if j.displacement_input is not None:
+        row_u = row_u + dk * j.displacement_input
+    if j.rate_input is not None:
+        row_u = row_u + dc * j.rate_input
+    A = _plus(model.A, np.outer(j.feedback, row))
+    B = _plus(model.B, np.outer(j.feedback, row_u))
+    C = _plus(model.C, np.outer(j.output_feedback, row))
+    D = _plus(model.D, np.outer(j.output_feedback, row_u))
+    mech = fit.mechanism
+    if mech.startswith("cubic"):
+        law = JointLaw("cubic", {"cubic_stiffness": float(pp["cubic_stiffness"])})
+    elif mech == "freeplay":
+        law = JointLaw("freeplay", {"half_width": float(pp["half_width"]),
+                                    "centre": float(pp["centre"])})
+    elif mech == "friction":
+        if not (smoothing_rate and smoothing_rate > 0):
+            raise ValidationError("a friction law needs its smoothing_rate (the v_s of "
+                                  "tanh(d' / v_s)) to be written into the model")
+        law = JointLaw("friction", {"level": float(pp["friction_level"]),
+                                    "smoothing_rate": float(smoothing_rate)})
+    else:
+        law = None
+    nj = replace(j, stiffness=j.stiffness + dk, damping=j.damping + dc, law=law)
+    joints = tuple(nj if x is j else x for x in model.joints)
+    meta = dict(model.meta)
+    meta["description"] = (str(meta.get("description", "")) + f" + {mech} fitted by lco "
+                           f"explain (held-out NRMSE {100 * fit.test_nrmse:.3g} %)").strip(" +")
+    return replace(model, A=A, B=B, C=C, D=D, joints=joints, meta=meta,
+                   name=f"{model.name}+{mech}")
+
+
+def fly_model(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
+              schedule: Mapping[str, float] | None = None, iterations: int = 2) -> np.ndarray:
+    """The outputs (samples x outputs, model units) of ``model`` with its joint laws flown
+    on the uniform grid ``t_ns`` with inputs ``u`` at one flight condition ``schedule``,
+    from rest under the first inputs. One joint may carry a law; a model with none is
+    flown as :func:`~telemetry_tools.explain.simulate_linear` flies it."""
+    with_law = [j for j in model.joints if j.law is not None]
+    if len(with_law) > 1:
+        raise ValidationError(f"model {model.name!r}: joints {[j.name for j in with_law]} "
+                              "each carry a law; one joint's law can be flown at a time")
+    j = with_law[0] if with_law else (model.joints[0] if model.joints else None)
+    if j is None:
+        from ._linsim import simulate_linear
+
+        return simulate_linear(model, t_ns, u, {k: np.full(len(t_ns), v) for k, v in
+                                                (schedule or {}).items()}).y
+    t_ns = np.asarray(t_ns, np.int64)
+    dt = np.diff(t_ns)
+    if dt.size == 0 or dt.max() - dt.min() > 1 or dt.min() <= 0:
+        raise ValidationError("fly_model needs a uniform, increasing time grid of at least "
+                              "two samples")
+    law, params = law_code(j.law, j.stiffness)
+    js = joint_system(model, j, dict(schedule or {}))
+    return fly_joint(js, np.asarray(u, float), float(np.mean(dt)) / 1e9, law, params,
+                     iterations=iterations)[0]
