@@ -456,7 +456,9 @@ def write_case(mechanism: str, size, seed: int, directory: Path,
         mech = replace(mech, command_delay_s=size * 1e-3)
         truth["delay_s"] = size * 1e-3
     if mechanism == "missing_mode":
-        mech = replace(mech, extra_mode_share=size)
+        # off the 1 Hz bins of a 1 s Welch segment, by seed: the frequency is read between
+        # bins, which a mode on a bin would not show
+        mech = replace(mech, extra_mode_share=size, extra_mode_hz=16.2 + 0.37 * (seed % 5))
         truth["frequency_hz"] = mech.extra_mode_hz
     # the truth's quasi-static law in explain's terms: the gauge's gain and the truth's
     # stiffness over the model's, its bias (the fit's static_law)

@@ -625,7 +625,18 @@ def _residual_findings(f, ratio, windows, modes, model, outs, cfg) -> list[Findi
     second = np.sort(sm, axis=1)[:, -2]
     i_f = int(np.argmax(second[1:-1])) + 1
     order = np.argsort(sm[i_f])[::-1]
-    f_pk = float(f[i_f])
+    # between bins: the vertex of a parabola through the log excess at the peak and its two
+    # neighbours (exact for a Gaussian-shaped peak; the bins are 1 / segment_s apart, and a
+    # mode's frequency is wanted to 2 %)
+    raw = np.sort(ratio, axis=1)[:, -2]  # unsmoothed: the smoothing would flatten the top
+    i_r = i_f + int(np.argmax(raw[i_f - 1:i_f + 2])) - 1
+    if not 1 <= i_r < f.size - 1:
+        i_r = i_f
+    f_pk = float(f[i_r])
+    lg = np.log(np.maximum(raw[i_r - 1:i_r + 2], 1e-12))
+    curv = lg[0] - 2 * lg[1] + lg[2]
+    if curv < 0:
+        f_pk += float(np.clip(0.5 * (lg[0] - lg[2]) / curv, -0.5, 0.5)) * float(f[1] - f[0])
     near = min((abs(f_pk - fm) / fm for fm in modes), default=float("inf"))
     names = [model.outputs[outs[k]].name for k in order[:2]]
     value = float(second[i_f])
