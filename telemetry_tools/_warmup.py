@@ -92,6 +92,7 @@ def _lco_part() -> float:
     n = 2
     p = np.array([1.0, 0.1, 0.0])
     ek.law_moment(ek.LAW_CUBIC, p, 0.1, 0.2)
+    ek.jenkins(p, 0.1, 0.0)
     ek._dot(np.ones(n), np.ones(n))
     ek.joint_response(np.eye(n), np.zeros((8, n)), np.zeros(n), np.zeros(n), np.ones(n),
                       np.ones(n), np.zeros(8), np.zeros(8), ek.LAW_CUBIC, p, np.zeros(n), 2)

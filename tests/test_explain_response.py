@@ -79,19 +79,21 @@ def multisine(n: int, seed: int, rms: float = 1.0) -> np.ndarray:
     return rms * u / np.sqrt(np.mean(u**2))
 
 
-def integrate(u: np.ndarray, restoring, damping=lambda v: C * v) -> np.ndarray:
-    """x'' + damping(x') + restoring(x) = u(t), u linear between samples, by DOP853: an
-    integrator that shares nothing with the kernel."""
+def integrate(u: np.ndarray, restoring, damping=lambda v: C * v, dahl=None) -> np.ndarray:
+    """x'' + damping(x') + restoring(x) + f = u(t), u linear between samples, by DOP853 (an
+    integrator that shares nothing with the kernel); f = 0, or with ``dahl = (sigma, F)``
+    Dahl's friction f' = sigma x' (1 - sign(x') f / F)."""
     n = u.size
     t = np.arange(n) / RATE_HZ
     uu, du = u.tolist(), np.diff(u, append=u[-1]).tolist()
 
     def rhs(tt, s):  # plain floats: the reference's cost is its Python calls
         i = min(int(tt * RATE_HZ), n - 1)
-        x, v = float(s[0]), float(s[1])
-        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - damping(v) - restoring(x)]
+        x, v, f = float(s[0]), float(s[1]), float(s[2])
+        df = 0.0 if dahl is None else dahl[0] * v * (1.0 - math.copysign(1.0, v) * f / dahl[1])
+        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - damping(v) - restoring(x) - f, df]
 
-    sol = solve_ivp(rhs, (0, t[-1]), [0.0, 0.0], method="DOP853", t_eval=t, rtol=1e-8,
+    sol = solve_ivp(rhs, (0, t[-1]), [0.0, 0.0, 0.0], method="DOP853", t_eval=t, rtol=1e-8,
                     atol=1e-11, max_step=0.5 / RATE_HZ)
     return sol.y[0]
 
@@ -167,12 +169,17 @@ def _case(law: str, seed: int):
         v_s = 0.01 * s * W
         y = integrate(u, lambda x: K * x, lambda v: C * v + F * math.tanh(v / v_s))
         truth = ("friction_level", F)
+    elif law == "stick_slip":
+        # Dahl's friction (Dahl 1968): df/dt = sigma v (1 - sign(v) f / F), stuck stiffness
+        # sigma, saturating at F; the explainer's law is a Jenkins element, a sharper corner
+        F, sigma = 0.05 * K * s, 0.3 * K
+        y, truth = integrate(u, lambda x: K * x, dahl=(sigma, F)), ("slip_level", F)
     else:
         y, truth = integrate(u, lambda x: K * x), None
     return u, y + 0.002 * s * rng.standard_normal(n), truth
 
 
-@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction", "control"])
+@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction", "stick_slip", "control"])
 def test_each_law_is_named_and_sized_on_independently_integrated_records(tmp_path, law):
     u, y, truth = _case(law, seed=7)
     # the analyst's model: the joint 3 % too stiff, its damping 15 % off
@@ -187,9 +194,11 @@ def test_each_law_is_named_and_sized_on_independently_integrated_records(tmp_pat
         assert null.parameters["stiffness_change"] == pytest.approx(-0.03 * K, rel=0.1)
         assert null.test_nrmse < 0.02
         return
-    want = {"cubic": "cubic_hardening"}.get(law, law)
+    want = {"cubic": "cubic_hardening", "stick_slip": "friction"}.get(law, law)
     assert naming.verdict == "mechanism" and naming.top == want, naming.text
     c = ev.candidate(want)
+    # friction's two laws: the one of the truth fits better
+    assert c.law == {"friction": "coulomb"}.get(law, law)
     name, value = truth
     assert c.parameters[name] == pytest.approx(value, rel=0.15), (name, c.parameters)
     assert c.test_nrmse < 0.3 * ev.candidate("linear_parameters").test_nrmse

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 #: Moment laws: the change of the joint's moment from its nominal k d + c d'.
-LAW_NONE, LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION = 0, 1, 2, 3
+LAW_NONE, LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION, LAW_JENKINS = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
@@ -34,6 +34,20 @@ def law_moment(law: int, p: np.ndarray, d: float, r: float) -> float:
     if law == LAW_FRICTION:
         return p[0] * np.tanh(r / p[1])
     return 0.0
+
+
+@njit(cache=True)
+def jenkins(p: np.ndarray, d: float, z: float) -> tuple:
+    """A Jenkins element (a spring ``p[0]`` in series with a Coulomb slider of level
+    ``p[1]``) at displacement ``d`` with the slider at ``z``: (moment, new slider). Stuck,
+    it adds stiffness; slipping, a moment of the slider's level: friction at an interface,
+    stiffer and more damped at low amplitude."""
+    m = p[0] * (d - z)
+    if m > p[1]:
+        return p[1], d - p[1] / p[0]
+    if m < -p[1]:
+        return -p[1], d + p[1] / p[0]
+    return m, z
 
 
 @njit(cache=True)
@@ -64,7 +78,11 @@ def joint_response(Phi, w, g0, g1, drow, rrow, d_in, r_in, law, p, x0, iteration
     xn = np.empty(n)
     dk = _dot(drow, x) + d_in[0]
     rk = _dot(rrow, x) + r_in[0]
-    mk = law_moment(law, p, dk, rk)
+    z = dk  # a Jenkins slider starts unstressed
+    if law == LAW_JENKINS:
+        mk, z = jenkins(p, dk, z)
+    else:
+        mk = law_moment(law, p, dk, rk)
     for i in range(N):
         for a in range(n):
             X[i, a] = x[a]
@@ -81,13 +99,19 @@ def joint_response(Phi, w, g0, g1, drow, rrow, d_in, r_in, law, p, x0, iteration
             xn[a] = s
         if law != LAW_NONE:
             for _ in range(iterations):
-                mn = law_moment(law, p, _dot(drow, xn) + d_in[i + 1],
-                                _dot(rrow, xn) + r_in[i + 1])
+                dn = _dot(drow, xn) + d_in[i + 1]
+                if law == LAW_JENKINS:
+                    mn = jenkins(p, dn, z)[0]
+                else:
+                    mn = law_moment(law, p, dn, _dot(rrow, xn) + r_in[i + 1])
                 for a in range(n):
                     xn[a] = base[a] + g1[a] * (mn - mk)
         for a in range(n):
             x[a] = xn[a]
         dk = _dot(drow, x) + d_in[i + 1]
         rk = _dot(rrow, x) + r_in[i + 1]
-        mk = law_moment(law, p, dk, rk)
+        if law == LAW_JENKINS:
+            mk, z = jenkins(p, dk, z)
+        else:
+            mk = law_moment(law, p, dk, rk)
     return X, d, r, m

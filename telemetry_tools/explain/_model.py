@@ -150,7 +150,8 @@ class ProcessNoise:
 
 #: A joint law's kinds and their parameters (``[joints.law]``), each in the joint's units.
 LAW_KINDS = {"cubic": ("cubic_stiffness",), "freeplay": ("half_width", "centre"),
-             "friction": ("level", "smoothing_rate")}
+             "friction": ("level", "smoothing_rate"),
+             "stick_slip": ("stuck_stiffness", "slip_level")}
 
 
 @dataclass(frozen=True)
@@ -158,7 +159,8 @@ class JointLaw:
     """A mechanism in a joint, replacing part of its nominal moment k d + c d' (docs/
     model_format.md): ``cubic`` adds cubic_stiffness d^3; ``freeplay`` makes the moment
     k (x - half_width sign x) outside the gap and 0 inside, x = d - centre; ``friction``
-    adds level tanh(d' / smoothing_rate)."""
+    adds level tanh(d' / smoothing_rate); ``stick_slip`` adds a spring stuck_stiffness in
+    series with a Coulomb slider of slip_level (a Jenkins element)."""
 
     kind: str
     parameters: Mapping[str, float]
@@ -502,7 +504,7 @@ def _law(f: str, where: str, t: object) -> JointLaw:
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
             raise ConfigError(f"{f}: {where}.law.{n} = {v!r}: must be a finite number")
         params[n] = float(v)
-    for n in ("half_width", "smoothing_rate", "level"):
+    for n in ("half_width", "smoothing_rate", "level", "stuck_stiffness", "slip_level"):
         if n in params and params[n] < 0 or (n == "smoothing_rate" and n in params
                                              and params[n] == 0):
             raise ConfigError(f"{f}: {where}.law.{n} = {params[n]!r}: must be "

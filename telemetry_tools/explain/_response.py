@@ -28,7 +28,8 @@ from scipy.signal import welch
 
 from ..errors import ConfigError, ValidationError
 from ._drive import ModelDrive
-from ._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION, LAW_NONE, joint_response
+from ._kernels import (LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION, LAW_JENKINS, LAW_NONE,
+                       joint_response)
 from ._linsim import foh, steady_state, zoh
 from ._model import Joint, JointLaw, LinearModel, ScheduledMatrix
 
@@ -54,6 +55,10 @@ class ResponseConfig:
     friction_smoothing : Coulomb friction's sign function is tanh(v / v_s), v_s this share
         of the rate's rms.
     iterations : fixed-point iterations for the moment at the next sample.
+    band_hz : compare the outputs in this band only, ``[lo, hi]`` (both the measured and
+        the model's put through one zero-phase mask on the record's DFT): a shaker test
+        excites a band, and what the sensor reads outside it (harmonics, noise, modes
+        above it) is not the model's to predict. None: the whole band.
     """
 
     fit_s: tuple[tuple[float, float], ...] = ()
@@ -66,6 +71,7 @@ class ResponseConfig:
     ambiguity: float = 0.8
     friction_smoothing: float = 0.02
     iterations: int = 2
+    band_hz: tuple[float, float] | None = None
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "ResponseConfig":
@@ -73,7 +79,15 @@ class ResponseConfig:
 
         d = dict(d)
         spans = {k: d.pop(k) for k in ("fit_s", "test_s") if k in d}
+        band = d.pop("band_hz", None)
         kw = config_kwargs(cls, d, "response")
+        if band is not None:
+            if not (isinstance(band, (list, tuple)) and len(band) == 2
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                            and math.isfinite(x) for x in band) and 0 <= band[0] < band[1]):
+                raise ConfigError(f"[response].band_hz = {band!r}: give [lo, hi] in Hz, "
+                                  "0 <= lo < hi")
+            kw["band_hz"] = (float(band[0]), float(band[1]))
         for k, v in spans.items():
             ok = isinstance(v, (list, tuple)) and all(
                 isinstance(s, (list, tuple)) and len(s) == 2
@@ -107,9 +121,11 @@ class CandidateFit:
     test_nrmse: float
     aic: float
     n_params: int
+    law: str = ""  # the law fitted: linear, cubic, freeplay, coulomb, stick_slip
 
     def to_dict(self) -> dict:
-        return {"mechanism": self.mechanism, "parameters": dict(self.parameters),
+        return {"mechanism": self.mechanism, "law": self.law or self.mechanism,
+                "parameters": dict(self.parameters),
                 "se": dict(self.se), "intervals": {k: list(v) for k, v in
                                                    self.intervals.items()},
                 "fit_nrmse": self.fit_nrmse, "test_nrmse": self.test_nrmse,
@@ -147,7 +163,9 @@ class ResponseEvidence:
     test_span_s: tuple[tuple[float, float], ...] = ()
 
     def candidate(self, mechanism: str) -> CandidateFit | None:
-        return next((c for c in self.candidates if c.mechanism == mechanism), None)
+        """The best-fitting candidate (held out) of ``mechanism``, or of that law."""
+        same = [c for c in self.candidates if c.mechanism == mechanism or c.law == mechanism]
+        return min(same, key=lambda c: c.test_nrmse) if same else None
 
     def to_dict(self) -> dict:
         return {"joint": self.joint, "outputs": list(self.outputs),
@@ -295,6 +313,17 @@ def _correlation_samples(e: np.ndarray) -> float:
     return float(max(1.0, 1.0 + 2.0 * rho[1:stop].sum()))
 
 
+def _band_pass(x: np.ndarray, dt_s: float, band: tuple[float, float] | None) -> np.ndarray:
+    """``x`` (samples x columns) with every DFT line outside ``band`` removed: zero phase,
+    as an offline comparison may be."""
+    if band is None:
+        return x
+    X = np.fft.rfft(x, axis=0)
+    f = np.fft.rfftfreq(x.shape[0], dt_s)
+    X[(f < band[0]) | (f > band[1])] = 0.0
+    return np.fft.irfft(X, n=x.shape[0], axis=0)
+
+
 @dataclass
 class _Problem:
     js: JointSystem
@@ -309,9 +338,12 @@ class _Problem:
     r_rms: float
     evaluations: int = 0
 
+    band_hz: tuple[float, float] | None = None
+
     def output(self, law, params, dk, dc) -> np.ndarray:
         self.evaluations += 1
-        return fly_joint(self.js, self.u, self.dt_s, law, params, dk, dc, self.iterations)[0]
+        return _band_pass(fly_joint(self.js, self.u, self.dt_s, law, params, dk, dc,
+                                    self.iterations)[0], self.dt_s, self.band_hz)
 
     def residual(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
         return ((y[mask] - self.meas[mask]) * self.weight).ravel()
@@ -332,10 +364,12 @@ def _law_params(mech: str, q: np.ndarray, pr: _Problem, fixed: float = 0.0):
         return LAW_FRICTION, np.array([q[0] * k * pr.d_rms, fixed * pr.r_rms, 0.0])
     if mech == "freeplay":
         return LAW_FREEPLAY, np.array([k + q[2] * k, fixed * pr.d_rms, q[0] * pr.d_rms])
+    if mech == "stick_slip":
+        return LAW_JENKINS, np.array([q[0] * k, q[1] * k * pr.d_rms, 0.0])
     return LAW_NONE, None
 
 
-_EXTRA = {"linear_parameters": 0, "cubic": 1, "friction": 1, "freeplay": 1}
+_EXTRA = {"linear_parameters": 0, "cubic": 1, "friction": 1, "freeplay": 1, "stick_slip": 2}
 
 
 def _fit_one(pr: _Problem, mech: str, fixed: float = 0.0, start=None):
@@ -347,7 +381,8 @@ def _fit_one(pr: _Problem, mech: str, fixed: float = 0.0, start=None):
 
     def unpack(q):
         dk, dc = q[n_law] * k, q[n_law + 1] * c_scale
-        law, params = _law_params(mech, np.r_[q[:n_law], 0.0, q[n_law]], pr, fixed)
+        law, params = _law_params(mech, np.r_[q[:n_law], 0.0, q[n_law]] if n_law == 1
+                                  else q[:max(n_law, 1)], pr, fixed)
         return law, params, dk, dc
 
     def res(q):
@@ -355,8 +390,8 @@ def _fit_one(pr: _Problem, mech: str, fixed: float = 0.0, start=None):
 
     q0 = np.zeros(n_law + 2) if start is None else np.asarray(start, float)
     lower = np.full(q0.size, -np.inf)
-    if mech == "friction":
-        lower[0] = 0.0  # a friction that feeds energy in is not friction
+    if mech in ("friction", "stick_slip"):
+        lower[:_EXTRA[mech]] = 0.0  # a friction that feeds energy in is not friction
     q0 = np.maximum(q0, lower)
     if np.isfinite(lower).any():
         sol = least_squares(res, q0, x_scale=np.full(q0.size, 0.01), method="trf",
@@ -392,7 +427,7 @@ def _candidate(pr: _Problem, mech: str, sol, unpack, tau: float, n_fit: int,
         values.update(profile[0])
         intervals.update(profile[1])
     return CandidateFit(mech, values, ses, intervals, pr.nrmse(y, pr.fit),
-                        pr.nrmse(y, pr.test), aic, n_par)
+                        pr.nrmse(y, pr.test), aic, n_par, law=mech)
 
 
 def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConfig | None = None,
@@ -428,20 +463,26 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     t_s = drive.t_ns / 1e9
     dt_s = float(np.mean(np.diff(drive.t_ns))) / 1e9
     meas = drive.measured
+    if cfg.band_hz is not None and cfg.band_hz[0] >= 0.5 / dt_s:
+        raise ValidationError(f"[response].band_hz = {list(cfg.band_hz)}: the record's rate "
+                              f"({1 / dt_s:.4g} Hz) holds nothing above {0.5 / dt_s:.4g} Hz")
     if not np.all(np.isfinite(meas)):
         bad = [o.name for o, c in zip(model.outputs, meas.T) if not np.all(np.isfinite(c))]
         raise ValidationError(f"model {model.name!r}: the channels of outputs {bad} hold "
                               "invalid samples in the bound stretch; cut them out first")
     fit, test, fit_spans, test_spans = _split(t_s, cfg)
+    meas = _band_pass(meas, dt_s, cfg.band_hz)
     rms = np.sqrt(np.mean(meas[fit | test] ** 2, axis=0))
     rms[~(rms > 0)] = 1.0
     y_lin, d_lin, r_lin = fly_joint(js, drive.u, dt_s, iterations=cfg.iterations)
+    y_lin = _band_pass(y_lin, dt_s, cfg.band_hz)
     d_rms = float(np.sqrt(np.mean((d_lin[fit] - d_lin[fit].mean()) ** 2))) or 1.0
     r_rms = float(np.sqrt(np.mean(r_lin[fit] ** 2))) or 1.0
-    pr = _Problem(js, drive.u, dt_s, meas, 1.0 / rms, fit, test, cfg.iterations, d_rms, r_rms)
+    pr = _Problem(js, drive.u, dt_s, meas, 1.0 / rms, fit, test, cfg.iterations, d_rms, r_rms,
+                  band_hz=cfg.band_hz)
     n_fit = int(fit.sum()) * meas.shape[1]
     lin_fit, lin_test = pr.nrmse(y_lin, fit), pr.nrmse(y_lin, test)
-    steps = 5
+    steps = 6
     done = 0
 
     def tick():
@@ -469,18 +510,24 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     sol, unpack = _fit_one(pr, "cubic", start=np.r_[0.0, null_q])
     cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q, se=False: {
         "cubic_stiffness": q[0] * k / d_rms**2, "cubic_ratio": q[0], **joint_params(q, 1)})
-    cands.append(CandidateFit("cubic_hardening" if cub.parameters["cubic_stiffness"] > 0
-                              else "cubic_softening", *(getattr(cub, f) for f in (
-                                  "parameters", "se", "intervals", "fit_nrmse", "test_nrmse",
-                                  "aic", "n_params"))))
+    cands.append(replace(cub, mechanism="cubic_hardening" if cub.parameters["cubic_stiffness"] > 0
+                         else "cubic_softening"))
     tick()
     # Coulomb friction: its level in the joint's moment unit
     sol, unpack = _fit_one(pr, "friction", fixed=cfg.friction_smoothing,
                            start=np.r_[0.01, null_q])
-    cands.append(_candidate(pr, "friction", sol, unpack, tau, n_fit, lambda q, se=False: {
-        "friction_level": q[0] * k * d_rms, **joint_params(q, 1)}))
+    cands.append(replace(_candidate(pr, "friction", sol, unpack, tau, n_fit, lambda q, se=False: {
+        "friction_level": q[0] * k * d_rms, **joint_params(q, 1)}), law="coulomb"))
     tick()
     cands.append(_fit_freeplay(pr, cfg, tau, n_fit, joint_params, null_q))
+    tick()
+    # friction that sticks: a Jenkins element (stuck stiffness, slip level) beside the spring
+    sol, unpack = _fit_one(pr, "stick_slip", start=np.r_[0.05, 0.01, null_q])
+    cands.append(replace(_candidate(pr, "stick_slip", sol, unpack, tau, n_fit,
+                                    lambda q, se=False: {
+                                        "stuck_stiffness": q[0] * k, "slip_level": q[1] * k * d_rms,
+                                        **joint_params(q, 2)}), mechanism="friction",
+                         law="stick_slip"))
     tick()
     best = min(cands[1:], key=lambda c: c.test_nrmse)
     law_fit = _refly(pr, best, cfg)
@@ -537,7 +584,9 @@ def _refly(pr: _Problem, c: CandidateFit, cfg: ResponseConfig) -> np.ndarray:
     """The outputs of a fitted candidate flown again."""
     pp = c.parameters
     dk, dc = pp["stiffness_change"], pp["damping_change"]
-    if c.mechanism.startswith("cubic"):
+    if c.law == "stick_slip":
+        law, params = LAW_JENKINS, np.array([pp["stuck_stiffness"], pp["slip_level"], 0.0])
+    elif c.mechanism.startswith("cubic"):
         law, params = LAW_CUBIC, np.array([pp["cubic_stiffness"], 0.0, 0.0])
     elif c.mechanism == "friction":
         law, params = LAW_FRICTION, np.array([pp["friction_level"],
@@ -602,8 +651,16 @@ def _levels_and_spectra(pr: _Problem, y_lin, y_fit, d_lin, t_s, cfg):
 
 _WORDS = {"cubic_hardening": "a hardening cubic spring", "cubic_softening":
           "a softening cubic spring", "freeplay": "freeplay (a gap)", "friction":
-          "Coulomb friction", "linear_parameters": "a change of the joint's own stiffness "
+          "Coulomb friction", "coulomb": "Coulomb friction (a slider beside the spring)",
+          "stick_slip": "friction that sticks at low amplitude (a "
+          "spring in series with a Coulomb slider: stiffer and more damped at low amplitude)",
+          "linear_parameters": "a change of the joint's own stiffness "
           "and damping (the null)"}
+
+
+def _words(c: CandidateFit) -> str:
+    """A candidate in words: its law's where the law says more than the mechanism."""
+    return _WORDS.get(c.law, _WORDS[c.mechanism]) if c.law != "cubic" else _WORDS[c.mechanism]
 
 
 def response_findings(ev: ResponseEvidence, z_significant: float = 5.0) -> list:
@@ -635,8 +692,9 @@ def response_findings(ev: ResponseEvidence, z_significant: float = 5.0) -> list:
             "parameter's share of the response would not change with amplitude)")
     null = ev.candidates[0]
     for c in ev.candidates[1:]:
-        add(f"nrmse_{c.mechanism}", "held-out samples", c.test_nrmse, null.test_nrmse,
-            float("nan"), "1", f"{_WORDS[c.mechanism]} fitted leaves {100 * c.test_nrmse:.2f} "
+        add(f"nrmse_{c.law or c.mechanism}", "held-out samples", c.test_nrmse, null.test_nrmse,
+            float("nan"), "1", f"{_words(c)} fitted leaves "
+            f"{100 * c.test_nrmse:.2f} "
             f"% held out (the null {100 * null.test_nrmse:.2f} %)")
     return out
 
@@ -652,7 +710,13 @@ def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
     null = ev.candidates[0]
     lin = ev.linear_test_nrmse
     hyps = []
+    # one hypothesis per mechanism, its best law (friction: a slider beside the spring, or
+    # one that sticks; the two are one mechanism, not an ambiguity)
+    best: dict[str, CandidateFit] = {}
     for c in ev.candidates[1:]:
+        if c.mechanism not in best or c.test_nrmse < best[c.mechanism].test_nrmse:
+            best[c.mechanism] = c
+    for c in best.values():
         gain = 1.0 - c.test_nrmse / null.test_nrmse if null.test_nrmse > 0 else 0.0
         daic = null.aic - c.aic
         ok = gain >= cfg.min_gain and daic >= cfg.min_delta_aic
@@ -666,7 +730,7 @@ def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
         (pro if daic >= cfg.min_delta_aic else con).append(words)
         hyps.append((ok, c.test_nrmse, Hypothesis(
             c.mechanism, float(daic), params, tuple(pro), tuple(con),
-            f"{_WORDS[c.mechanism]}: " + ", ".join(f"{k} {v:.4g}" for k, v in params.items()
+            f"{_words(c)}: " + ", ".join(f"{k} {v:.4g}" for k, v in params.items()
                                                   if not k.endswith("_change")))))
     hyps.sort(key=lambda h: (not h[0], h[1]))
     ranked = [h for _, _, h in hyps]
@@ -678,8 +742,7 @@ def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
                             f"{k} {v:.4g}" for k, v in null.parameters.items()))
     if ok:
         top = ok[0]
-        gains = [1.0 - next(c for c in ev.candidates if c.mechanism == h.mechanism).test_nrmse
-                 / null.test_nrmse for h in ok]
+        gains = [1.0 - best[h.mechanism].test_nrmse / null.test_nrmse for h in ok]
         if len(ok) > 1 and gains[1] >= cfg.ambiguity * gains[0]:
             return Naming("ambiguous", tuple(ranked) + (null_h,),
                           f"ambiguous between {ok[0].mechanism} and {ok[1].mechanism}: both "
@@ -708,6 +771,8 @@ def law_code(law: JointLaw | None, stiffness: float) -> tuple[int, np.ndarray | 
         return LAW_CUBIC, np.array([p["cubic_stiffness"], 0.0, 0.0])
     if law.kind == "freeplay":
         return LAW_FREEPLAY, np.array([stiffness, p["half_width"], p.get("centre", 0.0)])
+    if law.kind == "stick_slip":
+        return LAW_JENKINS, np.array([p["stuck_stiffness"], p["slip_level"], 0.0])
     return LAW_FRICTION, np.array([p["level"], p["smoothing_rate"], 0.0])
 
 
@@ -745,6 +810,9 @@ def augmented_model(model: LinearModel, fit: CandidateFit, joint: str | None = N
     elif mech == "freeplay":
         law = JointLaw("freeplay", {"half_width": float(pp["half_width"]),
                                     "centre": float(pp["centre"])})
+    elif fit.law == "stick_slip":
+        law = JointLaw("stick_slip", {"stuck_stiffness": float(pp["stuck_stiffness"]),
+                                      "slip_level": float(pp["slip_level"])})
     elif mech == "friction":
         if not (smoothing_rate and smoothing_rate > 0):
             raise ValidationError("a friction law needs its smoothing_rate (the v_s of "
