@@ -1,4 +1,5 @@
-"""``lco explain`` on public lab recordings nobody here made (issue 12, deliverable 6).
+"""``lco explain`` on public lab recordings nobody here made (issue 12, deliverable 6):
+the Silverbox and the F-16 ground vibration test.
 
 Silverbox (Wigren & Schoukens, ECC 2013): an electronic Duffing oscillator, a second-order
 linear system with a cubic spring in feedback. The analyst's model is the best *linear*
@@ -150,6 +151,139 @@ def fit_linear(mcap: Path) -> str:
     return linear_model_text(q[0], q[1], q[2], q[3] * 1e-4, q[4] * 1e-2, mean_u, mean_y)
 
 
+# -- F-16 ground vibration test (Noel & Schoukens 2017) -----------------------------------
+
+F16_RATE_HZ, F16_PERIOD = 400.0, 8192
+#: the analyst's starting frequencies (Hz): the peaks of the measured FRF between 3 and 10
+#: Hz, then four terms spread over the upper band that stand for the modes above it
+F16_START_HZ = (3.42, 3.91, 5.13, 6.35, 7.2, 9.18, 10.3, 11.7, 13.3, 14.6)
+
+
+def f16_mcap(out_dir: Path) -> Path:
+    """The F-16 GVT record (its gzip copy in tests/data) imported with its units map."""
+    txt = out_dir / "f16_subset.txt"
+    txt.write_bytes(gzip.decompress((DATA / "f16_subset.txt.gz").read_bytes()))
+    mcap = out_dir / "f16.mcap"
+    for _ in convert([txt], mcap, units=ROOT / "docs" / "import" / "f16_gvt.toml",
+                     rate_hz=F16_RATE_HZ, columns=["x1", "x2", "y"]):
+        pass
+    return mcap
+
+
+def fit_f16_linear(mcap: Path) -> str:
+    """The analyst's linear modal model of the F-16 GVT record: force to acceleration,
+    fitted to the FRF of periods 2 and 3 (the held-out period 4 unseen; period 1 holds the
+    start-up transient) over the excited lines (2-15 Hz). H(s) = sum_i (r_i s^2 + e_i s) /
+    (s^2 + 2 zeta_i w_i s + w_i^2) + D: the poles by least squares, the residues by
+    linear least squares at each step (variable projection). The joint is the modal
+    coordinate of the mode nearest 7.3 Hz, the wing-to-payload interface mode."""
+    src = RecordingSource(mcap)
+    probe = load_model_text(f16_model_text(np.array([7.0]), np.array([0.02]), np.array([1.0]),
+                                           np.array([0.0]), 0.0))
+    drive = drive_from_blocks(probe, src, src.registry)
+    x, y = drive.u[:, 0], drive.measured[:, 0]
+    P = F16_PERIOD
+    X = np.fft.rfft(x[P:3 * P].reshape(2, P), axis=1)
+    Y = np.fft.rfft(y[P:3 * P].reshape(2, P), axis=1)
+    lines = np.arange(41, 308)  # the excited DFT lines, 2.00-14.99 Hz
+    f = lines * F16_RATE_HZ / P
+    H = (Y / X).mean(axis=0)[lines]
+    s = 2j * np.pi * f
+    nm = len(F16_START_HZ)
+
+    def solve(p):
+        w, z = 2 * np.pi * p[:nm], p[nm:]
+        cols = []
+        for i in range(nm):
+            den = s**2 + 2 * z[i] * w[i] * s + w[i] ** 2
+            cols += [s**2 / den, s / den]
+        M = np.column_stack(cols + [np.ones_like(s)])
+        Mr, hr = np.vstack([M.real, M.imag]), np.r_[H.real, H.imag]
+        c, *_ = np.linalg.lstsq(Mr, hr, rcond=None)
+        return c, Mr @ c - hr
+
+    r = least_squares(lambda p: solve(p)[1], np.r_[F16_START_HZ, np.full(nm, 0.02)],
+                      bounds=(np.r_[np.full(nm, 1.5), np.full(nm, 5e-3)],
+                              np.r_[np.full(nm, 16.0), np.full(nm, 0.3)]))
+    c, _ = solve(r.x)
+    return f16_model_text(r.x[:nm], r.x[nm:], c[0:2 * nm:2], c[1:2 * nm:2], c[-1])
+
+
+def f16_model_text(f_hz, zeta, r, e, D) -> str:
+    """The modal model file: states (q_i, q_i'), q_i'' + 2 zeta_i w_i q_i' + w_i^2 q_i = F,
+    the acceleration sum_i r_i q_i'' (through G) + e_i q_i' + D F."""
+    nm = len(f_hz)
+    n = 2 * nm
+    w = 2 * np.pi * np.asarray(f_hz, float)
+    A, B = np.zeros((n, n)), np.zeros((n, 1))
+    C, G = np.zeros((1, n)), np.zeros((1, n))
+    for i in range(nm):
+        A[2 * i, 2 * i + 1] = 1.0
+        A[2 * i + 1, 2 * i], A[2 * i + 1, 2 * i + 1] = -w[i] ** 2, -2 * zeta[i] * w[i]
+        B[2 * i + 1, 0] = 1.0
+        G[0, 2 * i + 1], C[0, 2 * i + 1] = r[i], e[i]
+    k = int(np.argmin(np.abs(np.asarray(f_hz) - 7.3)))
+    unit = np.eye(n)
+
+    def mat(M):
+        return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]"
+                               for row in M) + "]"
+
+    def vec(v):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+    names = ", ".join(f'"{p}{i + 1}"' for i in range(nm) for p in ("q", "dq"))
+    modes = ", ".join(f"{fi:.3f} Hz ({100 * zi:.2f} %)" for fi, zi in zip(f_hz, zeta))
+    return f'''# The analyst's linear modal model of the F-16 GVT record (Noel & Schoukens 2017): written by
+#   python benchmarks/bench_realdata.py --write-models
+# fitted to the FRF (force to acceleration, both normalised) of periods 2-3 over the excited
+# lines 2-15 Hz. Modes: {modes}.
+# The joint is mode {k + 1}'s modal coordinate, the wing-to-payload interface mode.
+[model]
+name = "f16_gvt_linear"
+description = "linear modal model of the F-16 GVT multisine, fitted on periods 2-3"
+
+[states]
+names = [{names}]
+
+[[inputs]]
+name = "force"
+unit = "1"
+channels = ["force_shaker_norm"]
+hold = "linear"
+
+[[outputs]]
+name = "accel"
+unit = "1"
+channel = "accel_drive_point_norm"
+
+[matrices.A]
+const = {mat(A)}
+
+[matrices.B]
+const = {mat(B)}
+
+[matrices.C]
+const = {mat(C)}
+
+[matrices.D]
+const = [[{float(D)!r}]]
+
+[matrices.G]
+const = {mat(G)}
+
+[[joints]]
+name = "interface"
+displacement = {vec(unit[2 * k])}
+rate = {vec(unit[2 * k + 1])}
+feedback = {vec(-unit[2 * k + 1])}
+stiffness = {float(w[k] ** 2)!r}
+damping = {float(2 * zeta[k] * w[k])!r}
+displacement_unit = "1"
+moment_unit = "1"
+'''
+
+
 def load_model_text(text: str):
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "m.toml"
@@ -157,36 +291,65 @@ def load_model_text(text: str):
         return load_model(p)
 
 
+def _explain(mcap: Path, name: str):
+    import tomllib
+
+    cfg = ExplainConfig.from_dict(tomllib.loads(
+        (MODELS / f"{name}_explain.toml").read_text(encoding="utf-8")))
+    src = RecordingSource(mcap)
+    t0 = time.perf_counter()
+    r = explain(load_model(MODELS / f"{name}_linear.toml"), src, src.registry, cfg)
+    return r, time.perf_counter() - t0
+
+
+def _candidates(rs) -> None:
+    for c in rs.candidates:
+        print(f"  {c.mechanism:<18} {c.law:<18} held-out NRMSE {100 * c.test_nrmse:6.2f} %  "
+              f"(fitted {100 * c.fit_nrmse:.2f} %)  "
+              + ", ".join(f"{k} {v:.4g}" for k, v in c.parameters.items()))
+
+
+def f16_report(mcap: Path) -> None:
+    r, wall = _explain(mcap, "f16")
+    rs = r.response
+    print(f"\nF-16 GVT ({(r.t_range_ns[1] - r.t_range_ns[0]) / 1e9:.1f} s at {F16_RATE_HZ:g} "
+          f"Hz, compared in 2-15 Hz), the linear modal model: NRMSE {100 * rs.linear_fit_nrmse:.2f} "
+          f"% on periods 2-3 (fitted), {100 * rs.linear_test_nrmse:.2f} % on period 4 (held out)")
+    print(f"verdict: {r.naming.verdict}, top {r.naming.top}: {r.naming.text}")
+    _candidates(rs)
+    f = rs.f_hz
+    modes = [m for m in r.evidence.model_modes_hz if 6.5 < m < 8.0]
+    print("held-out residual over the measured spectrum (rms of the ratio), the analyst's "
+          f"model -> {rs.best}; the joint's mode at {', '.join(f'{m:.2f}' for m in modes)} Hz:")
+    for lo, hi in ((2.0, 6.5), (6.5, 8.0), (8.0, 15.0)):
+        b = (f >= lo) & (f < hi)
+        print(f"  {lo:4.1f}-{hi:4.1f} Hz: {np.sqrt(np.mean(rs.residual_before[b] ** 2)):.3f} -> "
+              f"{np.sqrt(np.mean(rs.residual_after[b] ** 2)):.3f}")
+    print(f"explained in {wall:.1f} s")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--write-models", action="store_true",
-                    help="fit the linear model again and write it to docs/realdata/")
+                    help="fit the linear models again and write them to docs/realdata/")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         mcap = silverbox_mcap(Path(d))
-        path = MODELS / "silverbox_linear.toml"
+        f16 = f16_mcap(Path(d))
         if args.write_models:
-            t0 = time.perf_counter()
-            path.write_text(fit_linear(mcap), encoding="utf-8")
-            print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
-        model = load_model(path)
-        import tomllib
-
-        cfg = ExplainConfig.from_dict(tomllib.loads(
-            (MODELS / "silverbox_explain.toml").read_text(encoding="utf-8")))
-        src = RecordingSource(mcap)
-        t0 = time.perf_counter()
-        r = explain(model, src, src.registry, cfg)
-        wall = time.perf_counter() - t0
+            for path, fit, rec in ((MODELS / "silverbox_linear.toml", fit_linear, mcap),
+                                   (MODELS / "f16_linear.toml", fit_f16_linear, f16)):
+                t0 = time.perf_counter()
+                path.write_text(fit(rec), encoding="utf-8")
+                print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
+        r, wall = _explain(mcap, "silverbox")
+        f16_report(f16)
     rs = r.response
-    print(f"Silverbox ({(r.t_range_ns[1] - r.t_range_ns[0]) / 1e9:.1f} s at {RATE_HZ} Hz), "
+    print(f"\nSilverbox ({(r.t_range_ns[1] - r.t_range_ns[0]) / 1e9:.1f} s at {RATE_HZ} Hz), "
           f"the linear model: NRMSE {100 * rs.linear_fit_nrmse:.2f} % on the multisine "
           f"(fitted), {100 * rs.linear_test_nrmse:.2f} % on the arrow (held out)")
     print(f"verdict: {r.naming.verdict}, top {r.naming.top}")
-    for c in rs.candidates:
-        print(f"  {c.mechanism:<18} arrow NRMSE {100 * c.test_nrmse:6.2f} %  (multisine "
-              f"{100 * c.fit_nrmse:.2f} %)  "
-              + ", ".join(f"{k} {v:.4g}" for k, v in c.parameters.items()))
+    _candidates(rs)
     best = rs.candidate(r.naming.top)
     if best is not None:
         print(f"held-out (arrow) NRMSE {100 * rs.linear_test_nrmse:.2f} % -> "

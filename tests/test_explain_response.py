@@ -247,6 +247,11 @@ def test_response_settings_refuse_what_they_do_not_know():
     with pytest.raises(ConfigError, match=r"\[response\].blocks"):
         ResponseConfig.from_dict({"blocks": 1.5})
     assert ResponseConfig.from_dict({"test_s": [[0, 1.5]]}).test_s == ((0.0, 1.5),)
+    with pytest.raises(ConfigError, match=r"\[response\].laws"):
+        ResponseConfig.from_dict({"laws": ["cubic", "backlash"]})
+    with pytest.raises(ConfigError, match=r"\[response\].band_hz"):
+        ResponseConfig.from_dict({"band_hz": [15, 2]})
+    assert ResponseConfig.from_dict({"laws": ["friction"]}).laws == ("friction",)
 
 
 def test_held_out_stretches_outside_the_record_are_a_clear_error(tmp_path):
@@ -289,3 +294,42 @@ def test_silverbox_names_its_cubic_spring_and_reaches_published_accuracy(tmp_pat
     assert r.fits and r.fits[0].improvement > 0.95
     doc = r.to_dict()
     assert doc["response"]["best"] == "cubic_hardening" and doc["top"] == "cubic_hardening"
+
+
+def test_f16_gvt_names_friction_at_the_interface_mode(tmp_path):
+    """The F-16 ground vibration test (Noel & Schoukens 2017), one full-multisine level,
+    with the shipped linear modal model (docs/realdata/): friction named at the 7.2 Hz
+    wing-to-payload interface mode, sticking at low amplitude, and the held-out period's
+    error in that band below the linear model's. The freeplay law is left out of the
+    candidates here to keep the test short (the README's command tries it: it fits
+    worse than the null, 11.3 % against 9.7 %)."""
+    import tomllib
+
+    from telemetry_tools.convert import convert
+    from telemetry_tools.sources import RecordingSource
+
+    txt = tmp_path / "f16_subset.txt"
+    txt.write_bytes(gzip.decompress(
+        (ROOT / "tests" / "data" / "realdata" / "f16_subset.txt.gz").read_bytes()))
+    list(convert([txt], tmp_path / "f16.mcap", units=ROOT / "docs" / "import" / "f16_gvt.toml",
+                 rate_hz=400.0, columns=["x1", "x2", "y"]))
+    src = RecordingSource(tmp_path / "f16.mcap")
+    doc = tomllib.loads((ROOT / "docs" / "realdata" / "f16_explain.toml").read_text())
+    doc["response"]["laws"] = ["cubic", "friction"]
+    model = load_model(ROOT / "docs" / "realdata" / "f16_linear.toml")
+    r = explain(model, src, src.registry, ExplainConfig.from_dict(doc))
+    assert r.naming.verdict == "mechanism" and r.naming.top == "friction", r.naming.text
+    rs = r.response
+    c = rs.candidate("friction")
+    assert c.law == "stick_slip"
+    assert c.test_nrmse < 0.8 * rs.linear_test_nrmse
+    # the joint's mode is the interface mode, and the held-out error falls in its band
+    k = model.joints[0].stiffness
+    assert 7.0 < np.sqrt(k) / (2 * np.pi) < 7.4
+    band = (rs.f_hz >= 6.5) & (rs.f_hz < 8.0)
+    before = np.sqrt(np.mean(rs.residual_before[band] ** 2))
+    after = np.sqrt(np.mean(rs.residual_after[band] ** 2))
+    assert after < 0.75 * before, (before, after)
+    # amplitude-dependent stiffness: stiffer than nominal when stuck, softer when slipping
+    p = c.parameters
+    assert p["stiffness_change"] < 0 < p["stiffness_change"] + p["stuck_stiffness"]

@@ -38,6 +38,11 @@ __all__ = ["ResponseConfig", "CandidateFit", "ResponseEvidence", "JointSystem",
            "response_findings", "name_response", "augmented_model", "fly_model", "law_code"]
 
 
+#: The candidate laws of the response path (friction: Coulomb beside the spring, and the
+#: stick-slip of a Jenkins element).
+LAWS = ("cubic", "friction", "freeplay")
+
+
 @dataclass(frozen=True)
 class ResponseConfig:
     """Settings of the response path (``[response]``; ``from_dict`` rejects unknown keys).
@@ -59,6 +64,7 @@ class ResponseConfig:
         the model's put through one zero-phase mask on the record's DFT): a shaker test
         excites a band, and what the sensor reads outside it (harmonics, noise, modes
         above it) is not the model's to predict. None: the whole band.
+    laws : the candidate laws tried (:data:`LAWS`; all by default).
     """
 
     fit_s: tuple[tuple[float, float], ...] = ()
@@ -72,6 +78,7 @@ class ResponseConfig:
     friction_smoothing: float = 0.02
     iterations: int = 2
     band_hz: tuple[float, float] | None = None
+    laws: tuple[str, ...] = LAWS
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "ResponseConfig":
@@ -80,6 +87,7 @@ class ResponseConfig:
         d = dict(d)
         spans = {k: d.pop(k) for k in ("fit_s", "test_s") if k in d}
         band = d.pop("band_hz", None)
+        laws = d.pop("laws", None)
         kw = config_kwargs(cls, d, "response")
         if band is not None:
             if not (isinstance(band, (list, tuple)) and len(band) == 2
@@ -88,6 +96,11 @@ class ResponseConfig:
                 raise ConfigError(f"[response].band_hz = {band!r}: give [lo, hi] in Hz, "
                                   "0 <= lo < hi")
             kw["band_hz"] = (float(band[0]), float(band[1]))
+        if laws is not None:
+            if not (isinstance(laws, (list, tuple)) and laws
+                    and all(x in LAWS for x in laws)):
+                raise ConfigError(f"[response].laws = {laws!r}: give a list of {list(LAWS)}")
+            kw["laws"] = tuple(laws)
         for k, v in spans.items():
             ok = isinstance(v, (list, tuple)) and all(
                 isinstance(s, (list, tuple)) and len(s) == 2
@@ -482,7 +495,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
                   band_hz=cfg.band_hz)
     n_fit = int(fit.sum()) * meas.shape[1]
     lin_fit, lin_test = pr.nrmse(y_lin, fit), pr.nrmse(y_lin, test)
-    steps = 6
+    steps = 5
     done = 0
 
     def tick():
@@ -507,29 +520,35 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     # every law starts from the null's joint (a law's own parameter from none of it)
     null_q = np.array([cands[0].parameters["stiffness_change"] / k,
                        cands[0].parameters["damping_change"] / c_scale])
-    sol, unpack = _fit_one(pr, "cubic", start=np.r_[0.0, null_q])
-    cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q, se=False: {
-        "cubic_stiffness": q[0] * k / d_rms**2, "cubic_ratio": q[0], **joint_params(q, 1)})
-    cands.append(replace(cub, mechanism="cubic_hardening" if cub.parameters["cubic_stiffness"] > 0
-                         else "cubic_softening"))
+    if "cubic" in cfg.laws:
+        sol, unpack = _fit_one(pr, "cubic", start=np.r_[0.0, null_q])
+        cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q, se=False: {
+            "cubic_stiffness": q[0] * k / d_rms**2, "cubic_ratio": q[0], **joint_params(q, 1)})
+        cands.append(replace(cub, mechanism="cubic_hardening"
+                             if cub.parameters["cubic_stiffness"] > 0 else "cubic_softening"))
     tick()
-    # Coulomb friction: its level in the joint's moment unit
-    sol, unpack = _fit_one(pr, "friction", fixed=cfg.friction_smoothing,
-                           start=np.r_[0.01, null_q])
-    cands.append(replace(_candidate(pr, "friction", sol, unpack, tau, n_fit, lambda q, se=False: {
-        "friction_level": q[0] * k * d_rms, **joint_params(q, 1)}), law="coulomb"))
+    if "friction" in cfg.laws:
+        # Coulomb friction beside the spring: its level in the joint's moment unit
+        sol, unpack = _fit_one(pr, "friction", fixed=cfg.friction_smoothing,
+                               start=np.r_[0.01, null_q])
+        cands.append(replace(_candidate(pr, "friction", sol, unpack, tau, n_fit,
+                                        lambda q, se=False: {
+                                            "friction_level": q[0] * k * d_rms,
+                                            **joint_params(q, 1)}), law="coulomb"))
+        # friction that sticks: a Jenkins element (stuck stiffness, slip level)
+        sol, unpack = _fit_one(pr, "stick_slip", start=np.r_[0.05, 0.01, null_q])
+        cands.append(replace(_candidate(pr, "stick_slip", sol, unpack, tau, n_fit,
+                                        lambda q, se=False: {
+                                            "stuck_stiffness": q[0] * k,
+                                            "slip_level": q[1] * k * d_rms,
+                                            **joint_params(q, 2)}), mechanism="friction",
+                             law="stick_slip"))
     tick()
-    cands.append(_fit_freeplay(pr, cfg, tau, n_fit, joint_params, null_q))
+    if "freeplay" in cfg.laws:
+        cands.append(_fit_freeplay(pr, cfg, tau, n_fit, joint_params, null_q))
     tick()
-    # friction that sticks: a Jenkins element (stuck stiffness, slip level) beside the spring
-    sol, unpack = _fit_one(pr, "stick_slip", start=np.r_[0.05, 0.01, null_q])
-    cands.append(replace(_candidate(pr, "stick_slip", sol, unpack, tau, n_fit,
-                                    lambda q, se=False: {
-                                        "stuck_stiffness": q[0] * k, "slip_level": q[1] * k * d_rms,
-                                        **joint_params(q, 2)}), mechanism="friction",
-                         law="stick_slip"))
-    tick()
-    best = min(cands[1:], key=lambda c: c.test_nrmse)
+    best = min(cands, key=lambda c: c.test_nrmse) if len(cands) == 1 else \
+        min(cands[1:], key=lambda c: c.test_nrmse)
     law_fit = _refly(pr, best, cfg)
     ev = _levels_and_spectra(pr, y_lin, law_fit, d_lin, t_s, cfg)
     tick()
@@ -638,6 +657,9 @@ def _levels_and_spectra(pr: _Problem, y_lin, y_fit, d_lin, t_s, cfg):
     _, s1 = welch(e1, fs, nperseg=seg)
     floor = 1e-12 * sm.max() if sm.size and sm.max() > 0 else 1e-300
     rb, ra = np.sqrt(s0 / np.maximum(sm, floor)), np.sqrt(s1 / np.maximum(sm, floor))
+    if pr.band_hz is not None:  # outside the band both are masked out: nothing to show
+        keep = (f >= pr.band_hz[0]) & (f <= pr.band_hz[1])
+        f, rb, ra = f[keep], rb[keep], ra[keep]
     # an excerpt: the held-out half second around the largest measured value
     n_ex = int(min(idx.size, round(0.5 / pr.dt_s)))
     k0 = int(idx[np.argmax(np.abs(pr.meas[idx, 0]))])
