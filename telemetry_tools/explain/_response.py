@@ -272,7 +272,9 @@ def fly_joint(js: JointSystem, u: np.ndarray, dt_s: float, law: int = LAW_NONE,
                                   G0[:, m].copy(), G1[:, m].copy(), js.drow.copy(),
                                   js.rrow.copy(), u @ js.d_in, u @ js.r_in, int(law), p, x0,
                                   int(iterations))
-    y = X @ C.T + u @ D.T + np.outer(mom, js.o)
+    with np.errstate(invalid="ignore", over="ignore"):
+        # a fit's trial step may make the model diverge; the fit rejects it (residual)
+        y = X @ C.T + u @ D.T + np.outer(mom, js.o)
     return y, d, r
 
 
@@ -359,7 +361,10 @@ class _Problem:
                                     self.iterations)[0], self.dt_s, self.band_hz)
 
     def residual(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return ((y[mask] - self.meas[mask]) * self.weight).ravel()
+        e = ((y[mask] - self.meas[mask]) * self.weight).ravel()
+        # a trial step that makes the model diverge is a bad step, not the end of the fit:
+        # a large finite residual (the outputs are in units of their rms) rejects it
+        return np.clip(np.nan_to_num(e, nan=1e3, posinf=1e3, neginf=-1e3), -1e3, 1e3)
 
     def nrmse(self, y: np.ndarray, mask: np.ndarray) -> float:
         e = self.residual(y, mask)
@@ -413,6 +418,16 @@ def _fit_one(pr: _Problem, mech: str, fixed: float = 0.0, start=None):
         sol = least_squares(res, q0, x_scale=np.full(q0.size, 0.01), method="lm",
                             diff_step=1e-4, max_nfev=200)
     return sol, unpack
+
+
+def _best_of(pr: _Problem, mech: str, starts, fixed: float = 0.0):
+    """:func:`_fit_one` from each start; the fit of the lowest cost."""
+    best = None
+    for q0 in starts:
+        sol, unpack = _fit_one(pr, mech, fixed=fixed, start=q0)
+        if best is None or sol.cost < best[0].cost:
+            best = (sol, unpack)
+    return best
 
 
 def _candidate(pr: _Problem, mech: str, sol, unpack, tau: float, n_fit: int,
@@ -521,7 +536,11 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     null_q = np.array([cands[0].parameters["stiffness_change"] / k,
                        cands[0].parameters["damping_change"] / c_scale])
     if "cubic" in cfg.laws:
-        sol, unpack = _fit_one(pr, "cubic", start=np.r_[0.0, null_q])
+        # output error is multimodal where the analyst's model is far off (a strong spring
+        # moves the resonance by more than its bandwidth): start hardening and softening
+        # too, from the null's joint and from the analyst's, and keep the best fit
+        sol, unpack = _best_of(pr, "cubic", [np.r_[q, j] for q in (0.0, 0.02, -0.01)
+                                             for j in (null_q, np.zeros(2))])
         cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q, se=False: {
             "cubic_stiffness": q[0] * k / d_rms**2, "cubic_ratio": q[0], **joint_params(q, 1)})
         cands.append(replace(cub, mechanism="cubic_hardening"
@@ -568,23 +587,25 @@ def _fit_freeplay(pr: _Problem, cfg: ResponseConfig, tau: float, n_fit: int,
     effective deviance rises by 3.84."""
     tried: dict[float, tuple] = {}
 
-    def at(h):
+    def at(h, starts):
         if h not in tried:
-            sol, unpack = _fit_one(pr, "freeplay", fixed=h, start=np.r_[0.0, null_q])
+            sol, unpack = _best_of(pr, "freeplay", starts, fixed=h)
             tried[h] = (2 * sol.cost, sol, unpack)
         return tried[h][0]
 
-    # a coarse grid in the half-width over the displacement rms, then halving steps
-    # around the best point (the profile is smooth but not convex)
-    for h in (0.03, 0.1, 0.25, 0.5, 1.0):
-        at(h)
+    # a coarse grid in the half-width over the displacement rms, each from the null's joint
+    # and from the analyst's (the null's softer spring stands in for a gap: from it, a gap
+    # comes out too small), then halving steps around the best point from its start (the
+    # profile is smooth but not convex)
+    for h in (0.03, 0.07, 0.15, 0.3, 0.6, 1.0):
+        at(h, [np.r_[0.0, null_q], np.zeros(3)])
     for _ in range(2):
         h = min(tried, key=lambda x: tried[x][0])
         grid = sorted(tried)
         i = grid.index(h)
         for nb in (grid[i - 1] if i > 0 else h / 2, grid[i + 1] if i + 1 < len(grid) else
                    h * 1.5):
-            at(float(np.sqrt(h * nb)))
+            at(float(np.sqrt(h * nb)), [tried[h][1].x])
     grid = np.array(sorted(tried))
     sses = np.array([tried[x][0] for x in grid])
     sse_min = sses.min()
