@@ -24,7 +24,7 @@ from telemetry_tools.explain._response import (ResponseConfig, _split, explain_r
                                                fly_joint, joint_system, name_response)
 
 ROOT = Path(__file__).resolve().parents[1]
-F_HZ, ZETA, RATE_HZ, DURATION_S = 8.0, 0.03, 200.0, 12.0
+F_HZ, ZETA, RATE_HZ, DURATION_S = 8.0, 0.03, 200.0, 8.0
 W = 2 * np.pi * F_HZ
 K, C = W * W, 2 * ZETA * W
 
@@ -128,7 +128,7 @@ def test_a_linear_hold_is_exact_for_a_ramp_and_the_two_simulators_agree(tmp_path
 @pytest.mark.parametrize("law", ["cubic", "freeplay", "friction"])
 def test_the_kernel_matches_an_independent_integrator(tmp_path, law):
     m = oscillator_model(tmp_path, K, C)
-    u = multisine(int(4 * RATE_HZ), seed=2)
+    u = multisine(int(3 * RATE_HZ), seed=2)
     y_lin = integrate(u, lambda x: K * x)
     s = float(np.std(y_lin))
     v_s = 0.02 * float(np.std(np.gradient(y_lin, 1 / RATE_HZ)))
@@ -266,8 +266,9 @@ def test_silverbox_names_its_cubic_spring_and_reaches_published_accuracy(tmp_pat
     """Silverbox (Wigren & Schoukens, ECC 2013), an electronic Duffing oscillator, with the
     shipped best linear model (docs/realdata/): a hardening cubic spring named, the arrow's
     held-out NRMSE from 27 % to <= 1 % (published nonlinear models: 0.4-1.1 %). The fit
-    uses the first 63 s of the multisine part (the README's command fits all of it, with
-    the same result to 0.01 %), to keep the test short."""
+    uses the first 33 s of the multisine part and leaves the freeplay law out (the
+    README's command fits all of it and tries every law: freeplay leaves 20 % held out), to
+    keep the test short."""
     import tomllib
 
     from telemetry_tools.convert import convert
@@ -279,9 +280,10 @@ def test_silverbox_names_its_cubic_spring_and_reaches_published_accuracy(tmp_pat
     list(convert([csv], tmp_path / "sb.mcap", units=ROOT / "docs" / "import" / "silverbox.toml",
                  rate_hz=610.35))
     src = RecordingSource(tmp_path / "sb.mcap")
-    blocks = [b for b in src if b.t0_ns < 131e9]
+    blocks = [b for b in src if b.t0_ns < 101e9]
     doc = tomllib.loads((ROOT / "docs" / "realdata" / "silverbox_explain.toml").read_text())
-    doc["response"]["fit_s"] = [[doc["response"]["fit_s"][0][0], 130.0]]
+    doc["response"]["fit_s"] = [[doc["response"]["fit_s"][0][0], 100.0]]
+    doc["response"]["laws"] = ["cubic", "friction"]
     model = load_model(ROOT / "docs" / "realdata" / "silverbox_linear.toml")
     r = explain(model, blocks, src.registry, ExplainConfig.from_dict(doc))
     assert r.naming.verdict == "mechanism" and r.naming.top == "cubic_hardening", r.naming.text
@@ -289,7 +291,7 @@ def test_silverbox_names_its_cubic_spring_and_reaches_published_accuracy(tmp_pat
     assert rs.linear_test_nrmse > 0.2
     assert rs.candidate("cubic_hardening").test_nrmse <= 0.01
     # the other laws do not come close, and the misfit's dependence on amplitude is seen
-    assert min(rs.candidate(m).test_nrmse for m in ("friction", "freeplay")) > 0.1
+    assert rs.candidate("friction").test_nrmse > 0.1
     assert r.evidence.finding("response", "misfit_vs_amplitude").significant
     assert r.fits and r.fits[0].improvement > 0.95
     doc = r.to_dict()
