@@ -30,7 +30,8 @@ from scipy.integrate import solve_ivp
 from telemetry_tools.blocks import Block
 from telemetry_tools.channels import ChannelRegistry, ChannelSpec
 
-__all__ = ["LAB_SIZES", "RATE_HZ", "write_lab_case", "lab_record"]
+__all__ = ["LAB_SIZES", "RATE_HZ", "F_HZ", "ZETA", "write_lab_case", "lab_record", "multisine",
+           "integrate", "model_text"]
 
 RATE_HZ = 200.0
 F_HZ, ZETA = 8.0, 0.03
@@ -47,48 +48,62 @@ LAB_SIZES = {
 }
 
 
-def _multisine(n: int, rng: np.random.Generator) -> np.ndarray:
+def multisine(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A random-phase multisine, 1-20 Hz, unit rms, on n samples at RATE_HZ, faded in over
+    1 s (the rig, and every simulator of it, starts at rest at zero)."""
     t = np.arange(n) / RATE_HZ
     f = np.arange(1.0, 20.0, 0.25)
     u = np.sin(2 * np.pi * f[:, None] * t[None] + rng.uniform(0, 2 * np.pi, f.size)[:, None])
-    u = u.sum(axis=0) * np.clip(t, 0.0, 1.0) ** 2  # faded in: the rig starts at rest
+    u = u.sum(axis=0) * np.clip(t, 0.0, 1.0) ** 2
     return u / np.sqrt(np.mean(u**2))
 
 
-def _integrate(u: np.ndarray, k: float, c: float, law: str, p: float, sigma: float) -> np.ndarray:
+def integrate(u: np.ndarray, restoring, damping, dahl: tuple[float, float] | None = None
+              ) -> np.ndarray:
+    """x'' + damping(x') + restoring(x) + f = u(t), u linear between samples at RATE_HZ, by
+    DOP853; f = 0, or with ``dahl = (sigma, F)`` Dahl's friction f' = sigma x' (1 -
+    sign(x') f / F). The laws are plain-float callables (the integration's cost is its
+    Python calls)."""
     n = u.size
     t = np.arange(n) / RATE_HZ
     uu, du = u.tolist(), np.diff(u, append=u[-1]).tolist()
-    k3 = p * k / sigma**2 if law.startswith("cubic") else 0.0
-    gap = p * sigma if law == "freeplay" else 0.0
-    F = p * k * sigma if law in ("friction", "stick_slip") else 0.0
-    v_s = 0.005 * sigma * 2 * math.pi * F_HZ
-    s_dahl = 0.3 * k
 
     def rhs(tt, s):
         i = min(int(tt * RATE_HZ), n - 1)
         x, v, f = float(s[0]), float(s[1]), float(s[2])
-        if law == "freeplay":
-            spring = k * (x - max(-gap, min(gap, x)))
-        else:
-            spring = k * x + k3 * x * x * x
-        fric = F * math.tanh(v / v_s) if law == "friction" else 0.0
-        df = s_dahl * v * (1.0 - math.copysign(1.0, v) * f / F) if law == "stick_slip" else 0.0
-        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - c * v - spring - fric - f, df]
+        df = 0.0 if dahl is None else dahl[0] * v * (1.0 - math.copysign(1.0, v) * f / dahl[1])
+        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - damping(v) - restoring(x) - f, df]
 
     sol = solve_ivp(rhs, (0.0, t[-1]), [0.0, 0.0, 0.0], method="DOP853", t_eval=t,
                     rtol=1e-8, atol=1e-11, max_step=0.5 / RATE_HZ)
     return sol.y[0]
 
 
-def lab_record(law: str, size: float, seed: int) -> dict:
+def _truth_record(u: np.ndarray, k: float, c: float, law: str, p: float, sigma: float):
+    """The rig with ``law`` of size ``p`` (LAB_SIZES' units) integrated."""
+    if law.startswith("cubic"):
+        k3 = p * k / sigma**2
+        return integrate(u, lambda x: k * x + k3 * x * x * x, lambda v: c * v)
+    if law == "freeplay":
+        gap = p * sigma
+        return integrate(u, lambda x: k * (x - max(-gap, min(gap, x))), lambda v: c * v)
+    if law == "friction":
+        F, v_s = p * k * sigma, 0.005 * sigma * 2 * math.pi * F_HZ
+        return integrate(u, lambda x: k * x, lambda v: c * v + F * math.tanh(v / v_s))
+    if law == "stick_slip":
+        return integrate(u, lambda x: k * x, lambda v: c * v, dahl=(0.3 * k, p * k * sigma))
+    return integrate(u, lambda x: k * x, lambda v: c * v)
+
+
+def lab_record(law: str, size: float, seed: int, duration_s: float = DURATION_S) -> dict:
     """The rig's input, the noiseless true displacement, the measured one and the truth."""
     rng = np.random.default_rng([seed, 17])
     k, c = (2 * math.pi * F_HZ) ** 2, 2 * ZETA * 2 * math.pi * F_HZ
-    n = int(DURATION_S * RATE_HZ)
-    u = _multisine(n, rng)
-    sigma = float(np.std(_integrate(u, k, c, "none", 0.0, 1.0)))
-    x = _integrate(u, k, c, law, size, sigma)
+    n = int(duration_s * RATE_HZ)
+    u = multisine(n, rng)
+    # sizes are in units of the linear response (its rms over the first quarter)
+    sigma = float(np.std(_truth_record(u[: n // 4], k, c, "none", 0.0, 1.0)))
+    x = _truth_record(u, k, c, law, size, sigma)
     y = x + 0.005 * sigma * rng.standard_normal(n)
     truth: dict = {"mechanism": law, "size": size}
     if law.startswith("cubic"):
@@ -102,7 +117,7 @@ def lab_record(law: str, size: float, seed: int) -> dict:
     return {"u": u, "x": x, "y": y, "k": k, "c": c, "truth": truth, "errors": errors}
 
 
-def model_text(k: float, c: float, gain: float) -> str:
+def model_text(k: float, c: float, gain: float = 1.0, hold: str = "linear") -> str:
     """The analyst's model file: x'' + c x' + k x = gain u, y = x; the spring the joint."""
     return f'''# the analyst's model of the lab rig (testgen/lab.py)
 [model]
@@ -114,7 +129,7 @@ units = ["m", "m/s"]
 name = "force"
 unit = "N"
 channels = ["shaker_force"]
-hold = "linear"
+hold = "{hold}"
 [[outputs]]
 name = "displacement"
 unit = "m"

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from telemetry_tools.errors import ConfigError, ValidationError
 from telemetry_tools.explain import (ExplainConfig, augmented_model, explain, fly_model,
@@ -24,78 +23,29 @@ from telemetry_tools.explain._response import (ResponseConfig, _split, explain_r
                                                fly_joint, joint_system, name_response)
 
 ROOT = Path(__file__).resolve().parents[1]
-F_HZ, ZETA, RATE_HZ, DURATION_S = 8.0, 0.03, 200.0, 8.0
+from testgen import lab  # noqa: E402
+from testgen.lab import F_HZ, RATE_HZ, ZETA, model_text  # noqa: E402
+
+DURATION_S = 8.0
 W = 2 * np.pi * F_HZ
 K, C = W * W, 2 * ZETA * W
 
 
 def oscillator_model(tmp_path: Path, k: float, c: float, hold: str = "linear"):
-    """x'' + c x' + k x = u (unit mass), y = x; the spring is the joint."""
-    text = f'''
-[model]
-name = "oscillator"
-[states]
-names = ["x", "v"]
-[[inputs]]
-name = "u"
-unit = "N"
-channels = ["force"]
-hold = "{hold}"
-[[outputs]]
-name = "y"
-unit = "m"
-channel = "disp"
-[matrices.A]
-const = [[0.0, 1.0], [{-k!r}, {-c!r}]]
-[matrices.B]
-const = [[0.0], [1.0]]
-[matrices.C]
-const = [[1.0, 0.0]]
-[[joints]]
-name = "spring"
-displacement = [1.0, 0.0]
-rate = [0.0, 1.0]
-feedback = [0.0, -1.0]
-stiffness = {k!r}
-damping = {c!r}
-displacement_unit = "m"
-moment_unit = "N"
-'''
+    """x'' + c x' + k x = u (unit mass), y = x; the spring is the joint (testgen/lab.py's
+    analyst's model of its rig)."""
     p = tmp_path / f"osc_{hold}.toml"
-    p.write_text(text, encoding="utf-8")
+    p.write_text(model_text(k, c, 1.0, hold), encoding="utf-8")
     return load_model(p)
 
 
-def multisine(n: int, seed: int, rms: float = 1.0) -> np.ndarray:
-    """A random-phase multisine, 1-20 Hz, on n samples at RATE_HZ, faded in."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / RATE_HZ
-    f = np.arange(1.0, 20.0, 0.25)
-    u = np.sum(np.sin(2 * np.pi * f[:, None] * t[None] + rng.uniform(0, 2 * np.pi, f.size)[:,
-                                                                                        None]),
-               axis=0)
-    # faded in over 1 s: every simulator starts at rest at zero
-    u = u * np.clip(t, 0.0, 1.0) ** 2
-    return rms * u / np.sqrt(np.mean(u**2))
+def multisine(n: int, seed: int) -> np.ndarray:
+    return lab.multisine(n, np.random.default_rng(seed))
 
 
 def integrate(u: np.ndarray, restoring, damping=lambda v: C * v, dahl=None) -> np.ndarray:
-    """x'' + damping(x') + restoring(x) + f = u(t), u linear between samples, by DOP853 (an
-    integrator that shares nothing with the kernel); f = 0, or with ``dahl = (sigma, F)``
-    Dahl's friction f' = sigma x' (1 - sign(x') f / F)."""
-    n = u.size
-    t = np.arange(n) / RATE_HZ
-    uu, du = u.tolist(), np.diff(u, append=u[-1]).tolist()
-
-    def rhs(tt, s):  # plain floats: the reference's cost is its Python calls
-        i = min(int(tt * RATE_HZ), n - 1)
-        x, v, f = float(s[0]), float(s[1]), float(s[2])
-        df = 0.0 if dahl is None else dahl[0] * v * (1.0 - math.copysign(1.0, v) * f / dahl[1])
-        return [v, uu[i] + (tt * RATE_HZ - i) * du[i] - damping(v) - restoring(x) - f, df]
-
-    sol = solve_ivp(rhs, (0, t[-1]), [0.0, 0.0, 0.0], method="DOP853", t_eval=t, rtol=1e-8,
-                    atol=1e-11, max_step=0.5 / RATE_HZ)
-    return sol.y[0]
+    """DOP853 (testgen/lab.py): an integrator that shares nothing with the kernel."""
+    return lab.integrate(u, restoring, damping, dahl)
 
 
 def drive_of(u: np.ndarray, y: np.ndarray) -> ModelDrive:
@@ -151,32 +101,20 @@ def test_the_kernel_matches_an_independent_integrator(tmp_path, law):
     assert err < 0.03, err
 
 
+#: each law at a clear size (testgen/lab.py's units: the cubic's stiffness at the rms over
+#: k, a gap's half-width over the rms, a friction level over k times the rms)
+SIZES = {"cubic": ("cubic_hardening", 0.08, "cubic_stiffness"),
+         "freeplay": ("freeplay", 0.2, "half_width"),
+         "friction": ("friction", 0.05, "friction_level"),
+         "stick_slip": ("stick_slip", 0.05, "slip_level"), "control": ("none", 0.0, None)}
+
+
 @functools.lru_cache(maxsize=None)  # the naming and the write-back tests share the records
 def _case(law: str, seed: int):
-    """A record integrated by DOP853 with the law, and what the law's parameter is."""
-    n = int(DURATION_S * RATE_HZ)
-    u = multisine(n, seed)
-    s = float(np.std(integrate(u[: n // 4], lambda x: K * x)))
-    rng = np.random.default_rng(seed + 100)
-    if law == "cubic":
-        k3 = 0.08 * K / s**2
-        y, truth = integrate(u, lambda x: K * x + k3 * x**3), ("cubic_stiffness", k3)
-    elif law == "freeplay":
-        d = 0.2 * s
-        y, truth = integrate(u, lambda x: K * (x - max(-d, min(d, x)))), ("half_width", d)
-    elif law == "friction":
-        F = 0.05 * K * s
-        v_s = 0.01 * s * W
-        y = integrate(u, lambda x: K * x, lambda v: C * v + F * math.tanh(v / v_s))
-        truth = ("friction_level", F)
-    elif law == "stick_slip":
-        # Dahl's friction (Dahl 1968): df/dt = sigma v (1 - sign(v) f / F), stuck stiffness
-        # sigma, saturating at F; the explainer's law is a Jenkins element, a sharper corner
-        F, sigma = 0.05 * K * s, 0.3 * K
-        y, truth = integrate(u, lambda x: K * x, dahl=(sigma, F)), ("slip_level", F)
-    else:
-        y, truth = integrate(u, lambda x: K * x), None
-    return u, y + 0.002 * s * rng.standard_normal(n), truth
+    """A record integrated by DOP853 with the law (testgen/lab.py), and its parameter."""
+    name, size, param = SIZES[law]
+    r = lab.lab_record(name, size, seed, duration_s=DURATION_S)
+    return r["u"], r["y"], (param, r["truth"][param]) if param else None
 
 
 @pytest.mark.parametrize("law", ["cubic", "freeplay", "friction", "stick_slip", "control"])
