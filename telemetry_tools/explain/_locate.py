@@ -285,14 +285,7 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     joint ``joint`` (the first joint by default). ``progress(done, total)`` is called after
     each spectral window."""
     cfg = config or LocateConfig()
-    if not model.joints:
-        raise ValidationError(f"model {model.name!r} ({model.source}) has no [[joints]]: "
-                              "name where a mechanism could sit (docs/model_format.md)")
-    j = model.joints[0] if joint is None else next(
-        (x for x in model.joints if x.name == joint), None)
-    if j is None:
-        raise ValidationError(f"model {model.name!r} has no joint {joint!r}; its joints are "
-                              f"{[x.name for x in model.joints]}")
+    j = model.joint(joint)
     if j.displacement_unit != "rad":
         raise ValidationError(f"joint {j.name!r} of model {model.name!r}: displacement_unit "
                               f"{j.displacement_unit!r}; lco explain reads a joint in rad "

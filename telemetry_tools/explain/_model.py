@@ -226,6 +226,20 @@ class LinearModel:
     def n_states(self) -> int:
         return len(self.states)
 
+    def joint(self, name: str | None = None, why: str = "") -> Joint:
+        """The joint ``name`` (the first by default); a clear error without it. ``why``
+        says what the joint is needed for."""
+        if not self.joints:
+            raise ValidationError(f"model {self.name!r} ({self.source}) has no [[joints]]: "
+                                  + (why or "name where a mechanism could sit "
+                                     "(docs/model_format.md)"))
+        j = self.joints[0] if name is None else next(
+            (x for x in self.joints if x.name == name), None)
+        if j is None:
+            raise ValidationError(f"model {self.name!r} has no joint {name!r}; its joints "
+                                  f"are {[x.name for x in self.joints]}")
+        return j
+
     def input_index(self, name: str) -> int:
         return [i.name for i in self.inputs].index(name)
 

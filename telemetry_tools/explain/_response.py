@@ -468,14 +468,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     schedule that moves over the bound stretch (a lab model is flown at one condition), or
     fit / held-out stretches with no samples."""
     cfg = config or ResponseConfig()
-    if not model.joints:
-        raise ValidationError(f"model {model.name!r} ({model.source}) has no [[joints]]: the "
-                              "response path fits a joint's moment law")
-    j = model.joints[0] if joint is None else next(
-        (x for x in model.joints if x.name == joint), None)
-    if j is None:
-        raise ValidationError(f"model {model.name!r} has no joint {joint!r}; its joints are "
-                              f"{[x.name for x in model.joints]}")
+    j = model.joint(joint, "the response path fits a joint's moment law")
     p = {}
     for k, v in drive.schedule.items():
         v = np.asarray(v, float)
