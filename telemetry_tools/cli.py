@@ -269,7 +269,7 @@ def _cmd_explain(args) -> int:
             from .explain import augmented_model, save_model
 
             rs = result.response
-            fit = rs.candidate(result.fits[0].mechanism)
+            fit = rs.candidate_with(result.fits[0].mechanism, result.fits[0].parameters)
             written.append(save_model(augmented_model(
                 model, fit, rs.joint, rs.friction_smoothing_rate), out / "model_fitted.toml"))
         print(", ".join(str(p) for p in written), file=sys.stderr)

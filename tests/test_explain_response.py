@@ -142,13 +142,13 @@ def test_each_law_is_named_and_sized_on_independently_integrated_records(tmp_pat
     assert c.test_nrmse < 0.3 * ev.candidate("linear_parameters").test_nrmse
 
 
-@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction"])
+@pytest.mark.parametrize("law", ["cubic", "freeplay", "friction", "stick_slip"])
 def test_the_fitted_law_written_into_the_model_flies_as_it_was_fitted(tmp_path, law):
     u, y, _ = _case(law, seed=7)
     model = oscillator_model(tmp_path, 1.03 * K, 0.85 * C)
     drive = drive_of(u, y)
     ev = explain_response(model, drive)
-    c = ev.candidate({"cubic": "cubic_hardening"}.get(law, law))
+    c = ev.candidate({"cubic": "cubic_hardening", "stick_slip": "friction"}.get(law, law))
     path = save_model(augmented_model(model, c, smoothing_rate=ev.friction_smoothing_rate),
                       tmp_path / "fitted.toml")
     back = load_model(path)
@@ -242,7 +242,7 @@ def test_f16_gvt_names_friction_at_the_interface_mode(tmp_path):
     wing-to-payload interface mode, sticking at low amplitude, and the held-out period's
     error in that band below the linear model's. The freeplay law is left out of the
     candidates here to keep the test short (the README's command tries it: it fits
-    worse than the null, 11.3 % against 9.7 %)."""
+    worse than the null, 11.5 % against 9.8 %)."""
     import tomllib
 
     from telemetry_tools.convert import convert

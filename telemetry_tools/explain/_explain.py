@@ -193,7 +193,7 @@ def _explain_response(model, drive, cfg: ExplainConfig, t0: float, progress) -> 
         if naming.verdict != "none" else ()
     fits = []
     for h in lead:
-        c = r.candidate(h.mechanism)
+        c = r.candidate_with(h.mechanism, h.parameters)
         if c is None:
             continue
         fits.append(MechanismFit(c.mechanism, dict(c.parameters), dict(c.intervals),

@@ -24,7 +24,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import welch
+from scipy.signal import butter, sosfiltfilt, welch
 
 from ..errors import ConfigError, ValidationError
 from ._drive import ModelDrive
@@ -61,7 +61,7 @@ class ResponseConfig:
         of the rate's rms.
     iterations : fixed-point iterations for the moment at the next sample.
     band_hz : compare the outputs in this band only, ``[lo, hi]`` (both the measured and
-        the model's put through one zero-phase mask on the record's DFT): a shaker test
+        the model's band-passed alike, zero phase: :func:`_band_pass`): a shaker test
         excites a band, and what the sensor reads outside it (harmonics, noise, modes
         above it) is not the model's to predict. None: the whole band.
     laws : the candidate laws tried (:data:`LAWS`; all by default).
@@ -110,6 +110,9 @@ class ResponseConfig:
                 raise ConfigError(f"[response].{k} = {v!r}: give [[t0, t1], ...] in seconds "
                                   "of recording time, t0 < t1")
             kw[k] = tuple((float(a), float(b)) for a, b in v)
+        for k in ("friction_smoothing", "min_gain", "level_window_s"):
+            if k in kw and not kw[k] > 0:
+                raise ConfigError(f"[response].{k} = {kw[k]!r}: must be positive")
         for k in ("blocks", "iterations"):
             if k in kw:
                 if kw[k] != int(kw[k]) or kw[k] < (2 if k == "blocks" else 1):
@@ -174,6 +177,11 @@ class ResponseEvidence:
     best: str = ""
     fit_span_s: tuple[tuple[float, float], ...] = ()
     test_span_s: tuple[tuple[float, float], ...] = ()
+
+    def candidate_with(self, mechanism: str, parameters) -> CandidateFit | None:
+        """The candidate of ``mechanism`` with these fitted ``parameters`` (a hypothesis's)."""
+        return next((c for c in self.candidates if c.mechanism == mechanism
+                     and dict(c.parameters) == dict(parameters)), None)
 
     def candidate(self, mechanism: str) -> CandidateFit | None:
         """The best-fitting candidate (held out) of ``mechanism``, or of that law."""
@@ -298,6 +306,7 @@ def _split(t_s: np.ndarray, cfg: ResponseConfig) -> tuple[np.ndarray, np.ndarray
             fit = settled & ~test
         if test is None:
             test = settled & ~fit
+        test = test & ~fit  # a sample is fitted or held out, not both
     else:
         edges = np.linspace(t_s[0], t_s[-1], cfg.blocks + 1)
         k = np.clip(np.searchsorted(edges, t_s, side="right") - 1, 0, cfg.blocks - 1)
@@ -329,14 +338,17 @@ def _correlation_samples(e: np.ndarray) -> float:
 
 
 def _band_pass(x: np.ndarray, dt_s: float, band: tuple[float, float] | None) -> np.ndarray:
-    """``x`` (samples x columns) with every DFT line outside ``band`` removed: zero phase,
-    as an offline comparison may be."""
+    """``x`` (samples x columns) through a 4th-order Butterworth band-pass run forward and
+    back (zero phase, as an offline comparison may be). Not a mask on the record's DFT: that
+    wraps the start-up transient round onto the record's end and rings across every block
+    boundary; this filter's reach is a few periods of the band's edges."""
     if band is None:
         return x
-    X = np.fft.rfft(x, axis=0)
-    f = np.fft.rfftfreq(x.shape[0], dt_s)
-    X[(f < band[0]) | (f > band[1])] = 0.0
-    return np.fft.irfft(X, n=x.shape[0], axis=0)
+    nyq = 0.5 / dt_s
+    lo, hi = band[0] / nyq, min(band[1] / nyq, 0.999)
+    sos = butter(4, [lo, hi], btype="band", output="sos") if lo > 0 else \
+        butter(4, hi, btype="low", output="sos")
+    return sosfiltfilt(sos, x, axis=0)
 
 
 @dataclass
@@ -438,7 +450,7 @@ def _candidate(pr: _Problem, mech: str, sol, unpack, tau: float, n_fit: int,
     sse = float(e @ e)
     n_par = sol.x.size + (1 if profile is not None else 0)
     n_eff = n_fit / tau
-    aic = n_eff * math.log(sse / n_fit) + 2 * n_par
+    aic = n_eff * math.log(max(sse, 1e-300) / n_fit) + 2 * n_par
     # standard errors from the Jacobian, inflated by the residuals' correlation
     J = sol.jac
     se_q = np.full(sol.x.size, np.nan)
@@ -497,8 +509,19 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     rms[~(rms > 0)] = 1.0
     y_lin, d_lin, r_lin = fly_joint(js, drive.u, dt_s, iterations=cfg.iterations)
     y_lin = _band_pass(y_lin, dt_s, cfg.band_hz)
-    d_rms = float(np.sqrt(np.mean((d_lin[fit] - d_lin[fit].mean()) ** 2))) or 1.0
-    r_rms = float(np.sqrt(np.mean(r_lin[fit] ** 2))) or 1.0
+    if not j.stiffness > 0:
+        raise ValidationError(f"joint {j.name!r} of model {model.name!r}: stiffness "
+                              f"{j.stiffness!r}; the laws are sized on a positive stiffness")
+    d_rms = float(np.sqrt(np.mean((d_lin[fit] - d_lin[fit].mean()) ** 2)))
+    r_rms = float(np.sqrt(np.mean(r_lin[fit] ** 2)))
+    if not d_rms > 0:
+        raise ValidationError(f"joint {j.name!r} of model {model.name!r} does not move in the "
+                              "analyst's model over the fitted samples: nothing to fit a law to "
+                              "(are the inputs bound to the excitation?)")
+    laws = tuple(cfg.laws)
+    if not r_rms > 0:  # no rate row: friction and damping cannot be read
+        laws = tuple(x for x in laws if x != "friction")
+        r_rms = d_rms
     pr = _Problem(js, drive.u, dt_s, meas, 1.0 / rms, fit, test, cfg.iterations, d_rms, r_rms,
                   band_hz=cfg.band_hz)
     n_fit = int(fit.sum()) * meas.shape[1]
@@ -528,7 +551,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     # every law starts from the null's joint (a law's own parameter from none of it)
     null_q = np.array([cands[0].parameters["stiffness_change"] / k,
                        cands[0].parameters["damping_change"] / c_scale])
-    if "cubic" in cfg.laws:
+    if "cubic" in laws:
         # output error is multimodal where the analyst's model is far off (a strong spring
         # moves the resonance by more than its bandwidth): start hardening and softening
         # too, from the null's joint and from the analyst's, and keep the best fit
@@ -539,7 +562,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
         cands.append(replace(cub, mechanism="cubic_hardening"
                              if cub.parameters["cubic_stiffness"] > 0 else "cubic_softening"))
     tick()
-    if "friction" in cfg.laws:
+    if "friction" in laws:
         # Coulomb friction beside the spring: its level in the joint's moment unit
         sol, unpack = _fit_one(pr, "friction", fixed=cfg.friction_smoothing,
                                start=np.r_[0.01, null_q])
@@ -556,21 +579,24 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
                                             **joint_params(q, 2)}), mechanism="friction",
                              law="stick_slip"))
     tick()
-    if "freeplay" in cfg.laws:
+    if "freeplay" in laws:
         cands.append(_fit_freeplay(pr, cfg, tau, n_fit, joint_params, null_q))
     tick()
-    best = min(cands, key=lambda c: c.test_nrmse) if len(cands) == 1 else \
-        min(cands[1:], key=lambda c: c.test_nrmse)
-    law_fit = _refly(pr, best, cfg)
-    ev = _levels_and_spectra(pr, y_lin, law_fit, d_lin, t_s, cfg)
-    tick()
     e = pr.residual(y_lin, fit)
-    aic_lin = (n_fit / tau) * math.log(float(e @ e) / n_fit)
-    return ResponseEvidence(j.name, tuple(o.name for o in model.outputs), lin_fit, lin_test,
-                            tuple(cands), tau, *ev, linear_aic=aic_lin, displacement_rms=d_rms,
-                            rate_rms=r_rms, friction_smoothing_rate=cfg.friction_smoothing * r_rms,
-                            best=best.mechanism,
-                            fit_span_s=fit_spans, test_span_s=test_spans)
+    aic_lin = (n_fit / tau) * math.log(max(float(e @ e), 1e-300) / n_fit)
+    empty = np.zeros(0)
+    ev = ResponseEvidence(j.name, tuple(o.name for o in model.outputs), lin_fit, lin_test,
+                          tuple(cands), tau, empty, empty, empty, empty, empty, empty, empty,
+                          empty, np.zeros((0, 3)), linear_aic=aic_lin, displacement_rms=d_rms,
+                          rate_rms=r_rms, friction_smoothing_rate=cfg.friction_smoothing * r_rms,
+                          fit_span_s=fit_spans, test_span_s=test_spans)
+    # the "after" of the plots is the candidate the verdict names (the null if none)
+    shown = _named(ev, cfg)[0] or cands[0]
+    curves = _levels_and_spectra(pr, y_lin, _refly(pr, shown, cfg), d_lin, t_s, cfg)
+    tick()
+    names = ("level_amplitude", "level_nrmse_before", "level_nrmse_after", "level_log_se",
+             "f_hz", "residual_before", "residual_after", "excerpt_t_s", "excerpt")
+    return replace(ev, best=shown.mechanism, **dict(zip(names, curves)))
 
 
 def _fit_freeplay(pr: _Problem, cfg: ResponseConfig, tau: float, n_fit: int,
@@ -735,6 +761,37 @@ def response_findings(ev: ResponseEvidence, z_significant: float = 5.0) -> list:
     return out
 
 
+def _passes(c: CandidateFit, null: CandidateFit, cfg: ResponseConfig) -> bool:
+    gain = 1.0 - c.test_nrmse / null.test_nrmse if null.test_nrmse > 0 else 0.0
+    return gain >= cfg.min_gain and null.aic - c.aic >= cfg.min_delta_aic
+
+
+def _best_laws(ev: ResponseEvidence, cfg: ResponseConfig) -> dict:
+    """One candidate per mechanism: of its laws (friction: a slider beside the spring, or
+    one that sticks; one mechanism, not an ambiguity), the best held out among those that
+    pass the naming's tests, else the best held out."""
+    null = ev.candidates[0]
+    best: dict[str, CandidateFit] = {}
+    for c in ev.candidates[1:]:
+        key = (not _passes(c, null, cfg), c.test_nrmse)
+        b = best.get(c.mechanism)
+        if b is None or key < (not _passes(b, null, cfg), b.test_nrmse):
+            best[c.mechanism] = c
+    return best
+
+
+def _named(ev: ResponseEvidence, cfg: ResponseConfig) -> tuple:
+    """The candidates the verdict names: the leader (and the runner-up when ambiguous), the
+    null when only it helps; () for "none"."""
+    naming = name_response(ev, cfg)
+    if naming.verdict == "none":
+        return (None,)
+    out = []
+    for h in naming.hypotheses[:2 if naming.verdict == "ambiguous" else 1]:
+        out.append(ev.candidate_with(h.mechanism, h.parameters))
+    return tuple(out)
+
+
 def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
     """The verdict of the response path: the candidate with the lowest held-out misfit, if
     it removes ``min_gain`` of what the null leaves and the Akaike criterion prefers it by
@@ -746,12 +803,7 @@ def name_response(ev: ResponseEvidence, cfg: ResponseConfig | None = None):
     null = ev.candidates[0]
     lin = ev.linear_test_nrmse
     hyps = []
-    # one hypothesis per mechanism, its best law (friction: a slider beside the spring, or
-    # one that sticks; the two are one mechanism, not an ambiguity)
-    best: dict[str, CandidateFit] = {}
-    for c in ev.candidates[1:]:
-        if c.mechanism not in best or c.test_nrmse < best[c.mechanism].test_nrmse:
-            best[c.mechanism] = c
+    best = _best_laws(ev, cfg)
     for c in best.values():
         gain = 1.0 - c.test_nrmse / null.test_nrmse if null.test_nrmse > 0 else 0.0
         daic = null.aic - c.aic
@@ -826,7 +878,7 @@ def augmented_model(model: LinearModel, fit: CandidateFit, joint: str | None = N
     and in the outputs that measure it) and in the joint, and the law in the joint's
     ``law`` (docs/model_format.md). ``smoothing_rate``: friction's v_s, which the fit held
     fixed (``friction_smoothing`` times the rate's rms)."""
-    j = model.joints[0] if joint is None else next(x for x in model.joints if x.name == joint)
+    j = model.joint(joint)
     pp = fit.parameters
     dk, dc = float(pp.get("stiffness_change", 0.0)), float(pp.get("damping_change", 0.0))
     row = dk * j.displacement + dc * j.rate
@@ -887,6 +939,10 @@ def fly_model(model: LinearModel, t_ns: np.ndarray, u: np.ndarray,
     if dt.size == 0 or dt.max() - dt.min() > 1 or dt.min() <= 0:
         raise ValidationError("fly_model needs a uniform, increasing time grid of at least "
                               "two samples")
+    missing = sorted({v.name for v in model.schedule} - set(schedule or {}))
+    if missing:
+        raise ValidationError(f"model {model.name!r} is scheduled on {missing}: give their "
+                              "values (fly_model flies one flight condition)")
     law, params = law_code(j.law, j.stiffness)
     js = joint_system(model, j, dict(schedule or {}))
     return fly_joint(js, np.asarray(u, float), float(np.mean(dt)) / 1e9, law, params,
