@@ -18,7 +18,7 @@ from telemetry_tools.errors import ConfigError, ValidationError
 from telemetry_tools.explain import (ExplainConfig, augmented_model, explain, fly_model,
                                     load_model, save_model, simulate_linear)
 from telemetry_tools.explain._drive import ModelDrive
-from telemetry_tools.explain._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION
+from telemetry_tools.explain._kernels import LAW_CUBIC, LAW_FREEPLAY, LAW_FRICTION, LAW_JENKINS
 from telemetry_tools.explain._response import (ResponseConfig, _split, explain_response,
                                                fly_joint, joint_system, name_response)
 
@@ -99,6 +99,58 @@ def test_the_kernel_matches_an_independent_integrator(tmp_path, law):
     # second order at 25 samples a period: well under the mechanism's own effect
     err = np.sqrt(np.mean((y - truth) ** 2)) / np.sqrt(np.mean((truth - y_lin) ** 2))
     assert err < 0.03, err
+
+
+def _jenkins_reference(u: np.ndarray, ks: float, fs: float, substeps: int = 64) -> np.ndarray:
+    """x'' + C x' + K x + m_J = u with a Jenkins element (a spring ks in series with a
+    slider of level fs) by classical RK4 with the slider updated at every substep, u linear
+    between samples: a scheme that shares nothing with the kernel's first-order hold and
+    fixed-point iterations, converged by its small step."""
+    h = 1.0 / (RATE_HZ * substeps)
+    x = v = 0.0
+    z = 0.0
+    out = np.empty(u.size)
+
+    def moment(xx, zz):
+        m = ks * (xx - zz)
+        return min(max(m, -fs), fs)
+
+    for i in range(u.size):
+        out[i] = x
+        if i + 1 == u.size:
+            break
+        for k in range(substeps):
+            def acc(xx, vv, frac):
+                return u[i] + frac * (u[i + 1] - u[i]) - C * vv - K * xx - moment(xx, z)
+            f0 = k / substeps
+            fh, f1 = f0 + 0.5 / substeps, f0 + 1.0 / substeps
+            a1 = acc(x, v, f0)
+            a2 = acc(x + 0.5 * h * v, v + 0.5 * h * a1, fh)
+            a3 = acc(x + 0.5 * h * (v + 0.5 * h * a1), v + 0.5 * h * a2, fh)
+            a4 = acc(x + h * (v + 0.5 * h * a2), v + h * a3, f1)
+            x, v = (x + h * v + h * h / 6 * (a1 + a2 + a3),
+                    v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
+            m = ks * (x - z)
+            if m > fs:
+                z = x - fs / ks
+            elif m < -fs:
+                z = x + fs / ks
+    return out
+
+
+def test_the_stick_slip_kernel_matches_an_independent_scheme(tmp_path):
+    m = oscillator_model(tmp_path, K, C)
+    u = multisine(int(3 * RATE_HZ), seed=2)
+    y_lin = integrate(u, lambda x: K * x)
+    s = float(np.std(y_lin))
+    ks, fs = 0.3 * K, 0.05 * K * s
+    truth = _jenkins_reference(u, ks, fs)
+    y = fly_joint(joint_system(m, m.joints[0], {}), u[:, None], 1 / RATE_HZ, LAW_JENKINS,
+                  np.array([ks, fs, 0.0]))[0][:, 0]
+    # 0.6 % of the element's own effect here (the reference converged to 1e-6; a stuck
+    # stiffness 10 % off would leave 1.7 %)
+    err = np.sqrt(np.mean((y - truth) ** 2)) / np.sqrt(np.mean((truth - y_lin) ** 2))
+    assert err < 0.01, err
 
 
 #: each law at a clear size (testgen/lab.py's units: the cubic's stiffness at the rms over
