@@ -363,12 +363,10 @@ class _Problem:
     iterations: int
     d_rms: float
     r_rms: float
-    evaluations: int = 0
 
     band_hz: tuple[float, float] | None = None
 
     def output(self, law, params, dk, dc) -> np.ndarray:
-        self.evaluations += 1
         return _band_pass(fly_joint(self.js, self.u, self.dt_s, law, params, dk, dc,
                                     self.iterations)[0], self.dt_s, self.band_hz)
 
@@ -458,9 +456,9 @@ def _candidate(pr: _Problem, mech: str, sol, unpack, tau: float, n_fit: int,
         cov = np.linalg.inv(J.T @ J) * sse / max(n_fit - sol.x.size, 1) * tau
         se_q = np.sqrt(np.clip(np.diag(cov), 0, None))
     except np.linalg.LinAlgError:
-        pass
+        pass  # a singular Jacobian (a parameter the data do not move): its se stays NaN
     values = name_params(sol.x)
-    ses = name_params(se_q, se=True)
+    ses = name_params(se_q)  # every name is a fixed scale of a q: its se scales alike
     intervals = {k: (v - 1.96 * ses[k], v + 1.96 * ses[k]) for k, v in values.items()
                  if math.isfinite(ses.get(k, math.nan))}
     if profile is not None:
@@ -538,7 +536,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     k = js.stiffness
     c_scale = k * d_rms / r_rms
 
-    def joint_params(q, n_law, se=False):
+    def joint_params(q, n_law):
         return {"stiffness_change": q[n_law] * k, "damping_change": q[n_law + 1] * c_scale}
 
     sol, unpack = _fit_one(pr, "linear_parameters")
@@ -546,7 +544,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
     y0 = pr.output(*unpack(sol.x))
     tau = _correlation_samples(y0[fit, 0] - meas[fit, 0])
     cands = [_candidate(pr, "linear_parameters", sol, unpack, tau, n_fit,
-                        lambda q, se=False: joint_params(q, 0, se))]
+                        lambda q: joint_params(q, 0))]
     tick()
     # every law starts from the null's joint (a law's own parameter from none of it)
     null_q = np.array([cands[0].parameters["stiffness_change"] / k,
@@ -557,7 +555,7 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
         # too, from the null's joint and from the analyst's, and keep the best fit
         sol, unpack = _best_of(pr, "cubic", [np.r_[q, j] for q in (0.0, 0.02, -0.01)
                                              for j in (null_q, np.zeros(2))])
-        cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q, se=False: {
+        cub = _candidate(pr, "cubic", sol, unpack, tau, n_fit, lambda q: {
             "cubic_stiffness": q[0] * k / d_rms**2, "cubic_ratio": q[0], **joint_params(q, 1)})
         cands.append(replace(cub, mechanism="cubic_hardening"
                              if cub.parameters["cubic_stiffness"] > 0 else "cubic_softening"))
@@ -567,13 +565,13 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
         sol, unpack = _fit_one(pr, "friction", fixed=cfg.friction_smoothing,
                                start=np.r_[0.01, null_q])
         cands.append(replace(_candidate(pr, "friction", sol, unpack, tau, n_fit,
-                                        lambda q, se=False: {
+                                        lambda q: {
                                             "friction_level": q[0] * k * d_rms,
                                             **joint_params(q, 1)}), law="coulomb"))
         # friction that sticks: a Jenkins element (stuck stiffness, slip level)
         sol, unpack = _fit_one(pr, "stick_slip", start=np.r_[0.05, 0.01, null_q])
         cands.append(replace(_candidate(pr, "stick_slip", sol, unpack, tau, n_fit,
-                                        lambda q, se=False: {
+                                        lambda q: {
                                             "stuck_stiffness": q[0] * k,
                                             "slip_level": q[1] * k * d_rms,
                                             **joint_params(q, 2)}), mechanism="friction",
@@ -635,7 +633,7 @@ def _fit_freeplay(pr: _Problem, cfg: ResponseConfig, tau: float, n_fit: int,
     half = h * pr.d_rms
     profile = ({"half_width": half}, {"half_width": (float(inside.min() * pr.d_rms),
                                                      float(inside.max() * pr.d_rms))})
-    return _candidate(pr, "freeplay", sol, unpack, tau, n_fit, lambda q, se=False: {
+    return _candidate(pr, "freeplay", sol, unpack, tau, n_fit, lambda q: {
         "centre": q[0] * pr.d_rms, **joint_params(q, 1)}, profile=profile)
 
 
