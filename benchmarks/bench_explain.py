@@ -124,9 +124,10 @@ def simulator_case(case: Case, tmp: Path) -> tuple[Path, Path, float]:
             case.truth["half_width_deg"] = fp
         if type(e).__name__ == "LuGreFriction" and fr is not None:
             els[i] = replace(e, fc=fr, fs=1.5 * fr, enabled=True)
-            # the level an equivalent Coulomb friction has: between the Coulomb and the
-            # static (Stribeck) levels, over the span
-            case.truth["coulomb_moment"] = 1.25 * fr * span
+            # the LuGre law's Coulomb (sliding) level over the span: what it holds at the
+            # rates an excitation drives the surface at (its Stribeck excess, to 1.5 x at
+            # rest, has decayed within a few vs = 0.01 rad/s)
+            case.truth["coulomb_moment"] = fr * span
     if m.startswith("cubic"):
         els.append(CubicStiffness(hinge_dof, "command", K, size * K))
         case.truth["k_cubic_ratio"] = size

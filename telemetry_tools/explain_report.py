@@ -13,8 +13,8 @@ import numpy as np
 
 from .explain import Explanation
 
-__all__ = ["restoring_line_figure", "windows_figure", "residual_figure", "response_figures",
-           "report_html", "write_report"]
+__all__ = ["restoring_line_figure", "windows_figure", "friction_figure", "residual_figure",
+           "response_figures", "report_html", "write_report"]
 
 
 def _go():
@@ -78,6 +78,34 @@ def windows_figure(r: Explanation):
                                      error_y={"type": "data", "array": se}), row=1, col=col)
     fig.update_xaxes(title_text="window's mean joint moment")
     fig.update_layout(title="windowed spectral fits (quiet flight)", height=420)
+    return fig
+
+
+def friction_figure(r: Explanation):
+    """The gauge's moment beyond ``K d`` (its stiffness and viscous parts fitted out)
+    against the rate its friction follows, in bins of the fast samples, with the fitted
+    Coulomb step; None unless a friction is among the hypotheses and was read."""
+    fr = r.evidence.friction
+    if fr is None or not any("friction" in h.mechanism for h in r.naming.hypotheses):
+        return None
+    go = _go()
+    ok = np.isfinite(fr.v_bins) & np.isfinite(fr.r_bins)
+    fig = go.Figure()
+    fig.add_trace(go.Scatter(x=fr.v_bins[ok], y=fr.r_bins[ok], mode="markers+lines",
+                             name="measured, binned", marker={"size": 8, "color": "#444"}))
+    v = fr.v_bins[ok]
+    if v.size:
+        x = np.array([v.min(), -fr.threshold_rate, np.nan, fr.threshold_rate, v.max()])
+        fig.add_trace(go.Scatter(x=x, y=[-fr.level, -fr.level, np.nan, fr.level, fr.level],
+                                 mode="lines", name=f"Coulomb {fr.level:.3g}",
+                                 line={"width": 3}))
+    fig.add_hline(y=0.0, line_dash="dot", line_color="#888")
+    fig.update_layout(title=f"joint {r.evidence.joint!r}: the gauge beyond K d against the "
+                            f"{fr.rate}'s rate ({fr.n_samples} samples faster than "
+                            f"{fr.threshold_rate:.2g} rad/s; high-passed, so the step is "
+                            "rounded)",
+                      xaxis_title="rate (rad/s)", yaxis_title="moment beyond K d",
+                      height=380)
     return fig
 
 
@@ -171,14 +199,15 @@ def report_html(r: Explanation, recording: str = "") -> str:
                      f"<td>{_esc(f.where)}</td><td>{f.value:.4g} {_esc(f.unit)}</td>"
                      f"<td>{f.nominal:.4g}</td><td>{f.se:.3g}</td><td>{f.z:+.1f}</td></tr>")
     parts.append("</table>")
-    figs = [f for f in (restoring_line_figure(r), windows_figure(r), residual_figure(r))
-            if f is not None] if r.response is None else response_figures(r)
+    figs = [f for f in (restoring_line_figure(r), windows_figure(r), friction_figure(r),
+                        residual_figure(r)) if f is not None] if r.response is None else response_figures(r)
     for i, fig in enumerate(figs):
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
     parts.append("<h2>How much better</h2>")
     if not r.fits:
         parts.append("<p>No fitted law: the mechanism named is not a static one (friction, a "
-                     "missing mode, a delay: their output-error fits are not built yet), or "
+                     "missing mode, a delay: their output-error fits are not built yet; a "
+                     "friction's level is read from the gauge against the rate, above), or "
                      "nothing was named.</p>")
     for f in r.fits:
         iv = ", ".join(f"{_esc(k)} {a:.4g} to {b:.4g}" for k, (a, b) in f.intervals.items())

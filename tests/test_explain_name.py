@@ -83,6 +83,24 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
     assert fit.improvement > 0.7 and fit.delta_aic > 10
 
 
+def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
+    # LuGre (Canudas de Wit et al. 1995), Coulomb level 1 N·m per span, static 1.5: the
+    # sweep drives the joint well past its Stribeck speed, where it holds the Coulomb level
+    model, blocks, sim = _flight("friction", 1.0)
+    r = explain(model, blocks, sim.registry)
+    assert r.naming.top == "friction", r.summary()
+    span = load_scenario("ht_clearance_lco_free").structure.span_m
+    fr = r.evidence.friction
+    assert fr is not None and fr.rate == "joint"  # the element sits between surface and command
+    assert r.naming.hypotheses[0].parameters["coulomb_moment"] == pytest.approx(
+        1.0 * span, rel=0.2)
+    assert abs(fr.level - span) < 0.2 * span and fr.z > 5
+    from telemetry_tools.explain_report import friction_figure, report_html
+
+    assert friction_figure(r) is not None
+    assert report_html(r).count("Plotly.newPlot") == 4  # line, windows, friction, residual
+
+
 def test_a_gauge_bias_is_named_and_read(control):
     model, blocks, sim = _flight("bias", 25.0)
     r = explain(model, blocks, sim.registry)

@@ -95,6 +95,10 @@ class Explanation:
                     "split", "split_se", "offset", "offset_se", "slope_ratio",
                     "slope_ratio_se", "cubic_ratio", "cubic_ratio_se", "central_slope_ratio",
                     "central_slope_ratio_se", "vibration", "band_centre")}},
+            "friction": None if ev.friction is None else {
+                k: getattr(ev.friction, k) for k in (
+                    "level", "level_se", "rate", "residual_joint", "residual_surface",
+                    "n_common", "n_samples", "threshold_rate", "damping")},
             "fits": [f.to_dict() for f in self.fits],
             "response": None if self.response is None else self.response.to_dict(),
             "model_modes_hz": list(ev.model_modes_hz),

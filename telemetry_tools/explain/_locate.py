@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import ConfigError, ValidationError
 from ._drive import ModelDrive
 from ._model import Joint, LinearModel
+from ._friction import SlidingFriction, rate_noise_rms, sliding_friction
 from ._restoring import LoadLine, RestoringLine, load_line, restoring_line
 from ._whittle import WindowFit, fit_window, joint_matrices, transfer
 
@@ -124,7 +125,7 @@ class WindowEvidence:
     amplitude: float
     schedule: Mapping[str, float]
     fit: WindowFit
-    rate_amplitude: float = float("nan")  # the displacement rate's vibration rms
+    rate_amplitude: float = float("nan")  # the rate's vibration rms, less the sensor noise
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,6 +147,7 @@ class Evidence:
     notes: tuple[str, ...] = field(default_factory=tuple)
     gauge_line: LoadLine | None = None  # measured moment against the predicted static one
     displacement_line: LoadLine | None = None  # K x measured displacement against it
+    friction: SlidingFriction | None = None  # the gauge's residual against the rate's sign
 
     def finding(self, source: str, quantity: str) -> Finding | None:
         return next((f for f in self.findings if f.source == source
@@ -343,6 +345,10 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     # the rate within the fitted band (a differentiated position sensor's noise is white
     # up to half the sample rate and would swamp it)
     sos_bp = signal.butter(2, band, "bandpass", fs=rate, output="sos")
+    # what the position sensor's noise leaves in that rate (subtracted in quadrature from
+    # each window's: in quiet flight it can be most of the measured rate)
+    rate_noise = rate_noise_rms(d, rate, band, sos_bp) if d is not None else float("nan")
+    rate_noise = rate_noise if math.isfinite(rate_noise) else 0.0
     for i, a in enumerate(starts):
         sl = slice(a, a + n_w)
         p = {k: float(np.mean(v[sl])) for k, v in drive.schedule.items()}
@@ -363,7 +369,9 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
         if d is not None:
             hp = signal.sosfiltfilt(sos, d[sl])
             bp = signal.sosfiltfilt(sos_bp, d[sl])
-            amp, amp_rate = float(np.std(hp)), float(np.std(np.gradient(bp) * rate))
+            amp = float(np.std(hp))
+            amp_rate = math.sqrt(max(float(np.var(np.gradient(bp) * rate)) - rate_noise**2,
+                                     0.0))
         else:
             amp = amp_rate = float("nan")
         windows.append(WindowEvidence(int(t[a]), int(t[a + n_w - 1]), mm, ls, load, amp, p,
@@ -376,13 +384,22 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     f_res, ratio = _residual(windows)
     modes = _modes(model, drive)
     findings += _residual_findings(f_res, ratio, windows, modes, model, outs, cfg)
+    friction = None
+    if d is not None and m is not None:
+        d_in = j.displacement_input if j.displacement_input is not None else 0.0
+        surface = d - drive.u @ d_in if np.ndim(d_in) else d
+        friction = sliding_friction(d, surface, m, j.stiffness, rate, band)
+        if friction is None:
+            notes.append("too few samples move the joint faster than its position sensor's "
+                         "noise (an excitation supplies them): the friction level is read "
+                         "from the equivalent damping, a lower bound")
     transfer_fit = _command_transfer(model, drive, j, quiet, rate, cfg, band)
     if transfer_fit is not None:
         findings += transfer_fit[0]
         notes += transfer_fit[1]
     return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
                     tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
-                    gauge_line, disp_line)
+                    gauge_line, disp_line, friction)
 
 
 def _finding(source, quantity, where, value, nominal, se, unit, cfg, text) -> Finding:

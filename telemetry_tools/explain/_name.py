@@ -210,21 +210,41 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
     fr_score = _sig(psi_l) * stiff + _sig(eta_l) * damped + _sig(psi_a) * amp_dep
     friction_ok = damped or (stiff and amp_dep)
     fr_params: dict[str, float] = {}
-    if friction_ok and line is not None:
-        # The equivalent linearisation of Coulomb friction under a Gaussian relative
-        # velocity of rms sigma_v (Caughey 1963; Roberts & Spanos 1990, ch. 5) is a
-        # viscous damping c = F_c sqrt(2 / pi) / sigma_v; the fitted loss factor eta at
-        # the joint's mode is that c times omega_j / K.
+    fr_against: list[str] = []
+    if friction_ok and ev.friction is not None and ev.friction.z >= 3:
+        fr = ev.friction
+        fr_params["coulomb_moment"] = fr.level
+        where = ("the surface's rate (a friction in the hinge bearing)" if fr.rate == "surface"
+                 else "the joint's rate (a friction in the actuator path)")
+        fr_for.append(f"the gauge reads {fr.level:.3g} +- {fr.level_se:.2g} beyond K d "
+                      f"against the sign of {where}, over {fr.n_samples} samples moving "
+                      f"faster than {fr.threshold_rate:.2g} rad/s")
+    elif friction_ok and line is not None:
+        if ev.friction is not None:
+            fr_against.append(
+                f"the gauge reads only {ev.friction.level:.3g} +- {ev.friction.level_se:.2g} "
+                f"beyond K d against the sign of the rate over {ev.friction.n_samples} fast "
+                "samples")
+        # No clear fast samples: the equivalent linearisation of Coulomb friction under a
+        # Gaussian relative velocity of rms sigma_v (Caughey 1963; Roberts & Spanos 1990,
+        # ch. 5) is a viscous damping c = F_c sqrt(2 / pi) / sigma_v; the fitted loss
+        # factor eta at the joint's mode is that c times omega_j / K. A regularised law
+        # (tanh(v / v_s)) dissipates less than the sign law at the same level, so this is
+        # a lower bound when the surface moves slower than v_s.
         loaded = [w for w in ev.windows if w.load == "loaded"] or list(ev.windows)
         fc = [w.fit.eta * K / (2 * math.pi * w.fit.joint_mode_hz) * w.rate_amplitude
               * math.sqrt(math.pi / 2) for w in loaded if math.isfinite(w.rate_amplitude)]
         if fc:
             fr_params["coulomb_moment"] = float(np.median(fc))
+            fr_for.append("the level read from the equivalent damping (a lower bound): "
+                          + ("the direct reading against the rate's sign is not significant"
+                             if ev.friction is not None else
+                             "too few samples move fast enough to read it directly"))
 
     if freeplay_ok and friction_ok:
         hyps.append(Hypothesis(
             "freeplay_with_friction", fp_score + fr_score, {**fp_params, **fr_params},
-            tuple(fp_for + fr_for), tuple(fp_against),
+            tuple(fp_for + fr_for), tuple(fp_against + fr_against),
             f"freeplay +-{gap_deg:.3g} deg with friction in the joint: {'; '.join(fp_for + fr_for)}"))
     if freeplay_ok:
         hyps.append(Hypothesis(
@@ -235,7 +255,8 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
     if friction_ok:
         hyps.append(Hypothesis(
             "friction", fr_score, fr_params, tuple(fr_for),
-            tuple([] if not freeplay_ok else ["the loaded lines are parted as by a gap"]),
+            tuple(fr_against + ([] if not freeplay_ok else
+                                ["the loaded lines are parted as by a gap"])),
             f"friction at joint {ev.joint}: {'; '.join(fr_for)}"))
 
     # -- cubic --------------------------------------------------------------------------
