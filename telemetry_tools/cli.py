@@ -272,6 +272,19 @@ def _cmd_explain(args) -> int:
             fit = rs.candidate_with(result.fits[0].mechanism, result.fits[0].parameters)
             written.append(save_model(augmented_model(
                 model, fit, rs.joint, rs.friction_smoothing_rate), out / "model_fitted.toml"))
+        elif result.response is None and result.naming.top != "none":
+            # the flight path's named element written into the analyst's model's joint
+            from .explain import flight_fitted_model, save_model
+
+            top = result.naming.hypotheses[0]
+            fit = next((f for f in result.fits if f.mechanism == top.mechanism), None)
+            params = {**top.parameters, **(fit.parameters if fit else {})}
+            fitted, notes = flight_fitted_model(model, top.mechanism, params, result.evidence,
+                                                result.evidence.joint)
+            for note in notes:
+                print(f"note: {note}", file=sys.stderr)
+            if fitted is not None:
+                written.append(save_model(fitted, out / "model_fitted.toml"))
         print(", ".join(str(p) for p in written), file=sys.stderr)
     print(json.dumps(doc, indent=1, allow_nan=False) if args.json else result.summary())
     return 0

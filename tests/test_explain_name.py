@@ -67,7 +67,7 @@ def test_a_flight_as_modelled_has_no_missing_physics(control):
     assert doc["verdict"] == "none" and doc["windows"]
 
 
-def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
+def test_a_concealed_freeplay_is_named_and_its_half_width_read(control, tmp_path):
     model, blocks, sim = _flight("freeplay", 0.02)
     r = explain(model, blocks, sim.registry)
     assert r.naming.top == "freeplay", r.summary()
@@ -81,6 +81,21 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control):
     assert lo - 0.1 * 0.02 < 0.02 < hi + 0.1 * 0.02  # about the truth
     assert fit.parameters["half_width_deg"] == pytest.approx(0.02, rel=0.1)
     assert fit.improvement > 0.7 and fit.delta_aic > 10
+    # written back into the analyst's model (the joint's law) and read again
+    from telemetry_tools.explain import flight_fitted_model, load_model, save_model
+
+    fitted, notes = flight_fitted_model(model, "freeplay", fit.parameters, r.evidence)
+    assert notes == ()
+    back = load_model(save_model(fitted, tmp_path / "fitted.toml"))
+    law = back.joint().law
+    assert law.kind == "freeplay"
+    assert law.parameters["half_width"] == pytest.approx(
+        math.radians(fit.parameters["half_width_deg"]), rel=1e-9)
+    p = {v.name: 1.0 for v in model.schedule}
+    assert np.array_equal(back.A.at(p), model.A.at(p))
+    # a gauge's bias is an output map, not a joint element: nothing is written
+    none, why = flight_fitted_model(model, "gauge_bias", {"bias": 3.0}, r.evidence)
+    assert none is None and "not an element" in why[0]
 
 
 def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
@@ -99,6 +114,13 @@ def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
 
     assert friction_figure(r) is not None
     assert report_html(r).count("Plotly.newPlot") == 4  # line, windows, friction, residual
+    from telemetry_tools.explain import flight_fitted_model
+
+    fitted, _ = flight_fitted_model(model, "friction", r.naming.hypotheses[0].parameters,
+                                    r.evidence)
+    law = fitted.joint().law
+    assert law.kind == "friction" and law.parameters["level"] == pytest.approx(fr.level)
+    assert 0 < law.parameters["smoothing_rate"] < fr.threshold_rate
 
 
 def test_a_gauge_bias_is_named_and_read(control):
@@ -187,6 +209,7 @@ def test_lco_explain_reads_a_recording_and_names_what_is_missing(control, tmp_pa
     doc = json.loads(capsys.readouterr().out)
     assert doc["verdict"] == "none" and doc["recording"] == str(rec)
     assert json.loads((tmp_path / "report" / "explain.json").read_text())["verdict"] == "none"
+    assert not (tmp_path / "report" / "model_fitted.toml").exists()  # nothing to write in
 
     bad = model_document(model)
     bad["outputs"][0]["channel"] = "HM_NOT_RECORDED"

@@ -5,8 +5,8 @@ recording, locates where they differ (:func:`locate`: the joint's static restori
 line, windowed spectral fits of its stiffness and damping by load, the residual
 spectrum) and names the mechanism (:func:`name_mechanisms`); a model without process
 noise is compared sample by sample instead and each joint law fitted by output error
-(:func:`explain_response`), the fitted law written into the model (:func:`augmented_model`)
-and flown (:func:`fly_model`). It holds the analyst's linear
+(:func:`explain_response`), the fitted law written into the model (:func:`augmented_model`;
+on the flight path :func:`flight_fitted_model`) and flown (:func:`fly_model`). It holds the analyst's linear
 model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
 flight condition, inputs and outputs bound to recorded channels, process and measurement
 noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
@@ -16,6 +16,7 @@ and no UI.
 
 from ._drive import BindingReport, ModelDrive, check_binding, check_stable, drive_from_blocks
 from ._explain import ExplainConfig, Explanation, explain
+from ._fit import flight_fitted_model
 from ._locate import Evidence, Finding, LocateConfig, WindowEvidence, locate
 from ._name import MECHANISMS, Hypothesis, NameConfig, Naming, name_mechanisms
 from ._spectra import input_psd, output_psd
@@ -85,6 +86,7 @@ __all__ = [
     "ResponseConfig",
     "ResponseEvidence",
     "augmented_model",
+    "flight_fitted_model",
     "explain_response",
     "fly_model",
 ]

@@ -17,15 +17,17 @@ Pure: arrays in, a :class:`MechanismFit` out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 import numpy as np
 
 from ._locate import Evidence
+from ._model import JointLaw, LinearModel
 from ._name import Hypothesis
 
-__all__ = ["MechanismFit", "static_law", "fit_static", "held_out_split"]
+__all__ = ["MechanismFit", "static_law", "fit_static", "held_out_split",
+           "flight_fitted_model"]
 
 STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
           "cubic_hardening", "cubic_softening")
@@ -197,3 +199,54 @@ def fit_static(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
     return MechanismFit(mech, params, intervals, before, after,
                         "held-out rms of the static moment", split.unit if split else "",
                         float(aic))
+
+
+def flight_fitted_model(model: LinearModel, mechanism: str, parameters: Mapping[str, float],
+                        evidence: Evidence, joint: str | None = None
+                        ) -> tuple[LinearModel | None, tuple[str, ...]]:
+    """``model`` with the flight path's named mechanism written into its joint's ``law``
+    (docs/model_format.md), and notes on what could not be written.
+
+    ``parameters`` are the fit's (or the hypothesis's) in the naming's units (angles in
+    deg). A freeplay becomes a ``freeplay`` law, a cubic spring a ``cubic`` law, a friction
+    a ``friction`` law whose ``smoothing_rate`` (the v_s of tanh(d' / v_s), which flight
+    data at these rates do not read) is a tenth of the rate above which the level was read,
+    so that the law has slid at every rate it was read at. The linear part is left as the
+    analyst wrote it: the static fits' stiffness ratio holds the gauge's gain with the
+    joint's stiffness, and the two are not separable from the line. A joint carries one law:
+    freeplay with friction is written as its freeplay, with a note. A gauge's bias or
+    nonlinearity, a delay and a missing mode are not joint elements: the model is None,
+    with a note saying so."""
+    j = model.joint(joint)
+    p = parameters
+    notes: list[str] = []
+    if mechanism in ("freeplay", "freeplay_with_friction"):
+        law = JointLaw("freeplay", {"half_width": math.radians(p["half_width_deg"]),
+                                    "centre": math.radians(p.get("centre_deg", 0.0))})
+        if mechanism == "freeplay_with_friction":
+            notes.append(f"joint {j.name!r} carries one law: its freeplay is written, its "
+                         f"friction ({p.get('coulomb_moment', float('nan')):.3g}) is not")
+    elif mechanism.startswith("cubic"):
+        law = JointLaw("cubic", {"cubic_stiffness": p["k_cubic_ratio"] * j.stiffness})
+    elif mechanism == "friction" and "coulomb_moment" in p:
+        fr = evidence.friction
+        if fr is None:
+            notes.append("the friction's level is the equivalent damping's lower bound; its "
+                         "law is written with a smoothing rate of a tenth of the joint's "
+                         "rate rms")
+            rates = [w.rate_amplitude for w in evidence.windows
+                     if math.isfinite(w.rate_amplitude) and w.rate_amplitude > 0]
+            v_s = 0.1 * float(np.median(rates)) if rates else 1e-3
+        else:
+            v_s = 0.1 * fr.threshold_rate
+        law = JointLaw("friction", {"level": max(float(p["coulomb_moment"]), 0.0),
+                                    "smoothing_rate": v_s})
+    else:
+        return None, (f"{mechanism} is not an element of joint {j.name!r} (an output map, a "
+                      "delay or a missing mode): no fitted model is written",)
+    nj = replace(j, law=law)
+    meta = dict(model.meta)
+    meta["description"] = (str(meta.get("description", "")) + f" + {mechanism} fitted by "
+                           "lco explain (flight path)").strip(" +")
+    return replace(model, joints=tuple(nj if x is j else x for x in model.joints), meta=meta,
+                   name=f"{model.name}+{mechanism}"), tuple(notes)
