@@ -131,8 +131,9 @@ def residual_figure(r: Explanation):
 def response_figures(r: Explanation) -> list:
     """The response path's plots (a model without process noise): a held-out excerpt of
     the first output (measured, the analyst's model, the fitted law), the held-out misfit
-    by amplitude level before and after, and the residual spectra over the measured one.
-    Empty for the statistical path."""
+    by amplitude level before and after, the residual spectra over the measured one, and
+    (when the comparison is not band-passed) the residual's autocorrelation against the
+    white band. Empty for the statistical path."""
     go = _go()
     rs = r.response
     if rs is None:
@@ -165,7 +166,22 @@ def response_figures(r: Explanation) -> list:
     f3.update_layout(title=f"held-out residual of {out} over its measured amplitude spectrum "
                            "(dotted: the model's modes)", height=380,
                      xaxis_title="frequency (Hz)", yaxis_title="ratio", yaxis_type="log")
-    return [f1, f2, f3]
+    figs = [f1, f2, f3]
+    if rs.acf_before.size:
+        f4 = go.Figure()
+        lags = np.arange(1, rs.acf_before.size + 1)
+        f4.add_trace(go.Scatter(x=lags, y=rs.acf_before, mode="markers+lines",
+                                name=f"analyst's model ({100 * rs.whiteness_before:.0f} % of "
+                                     "lags inside)"))
+        f4.add_trace(go.Scatter(x=lags, y=rs.acf_after, mode="markers+lines",
+                                name=f"{best} ({100 * rs.whiteness_after:.0f} % inside)"))
+        for y in (rs.acf_band, -rs.acf_band):
+            f4.add_hline(y=y, line_dash="dot", line_color="#888")
+        f4.update_layout(title=f"whiteness: the held-out residual's autocorrelation ({out}; "
+                               "dotted: the 95 % band of a white residual)", height=380,
+                         xaxis_title="lag (samples)", yaxis_title="autocorrelation")
+        figs.append(f4)
+    return figs
 
 
 def _esc(x) -> str:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from telemetry_tools.errors import ConfigError, ValidationError
 from telemetry_tools.explain import (ExplainConfig, augmented_model, explain, fly_model,
@@ -325,3 +326,46 @@ def test_f16_gvt_names_friction_at_the_interface_mode(tmp_path):
     # amplitude-dependent stiffness: stiffer than nominal when stuck, softer when slipping
     p = c.parameters
     assert p["stiffness_change"] < 0 < p["stiffness_change"] + p["stuck_stiffness"]
+
+
+def test_residual_autocorrelation_against_an_ar1_process():
+    """An AR(1) residual's autocorrelation is phi^k (Box & Jenkins); white noise leaves
+    about 95 % of lags inside the band; held-out spans are not joined across a gap."""
+    from telemetry_tools.explain._response import residual_autocorrelation
+
+    rng = np.random.default_rng(21)
+    n, phi = 200_000, 0.6
+    w = rng.standard_normal(n)
+    e = signal.lfilter([1.0], [1.0, -phi], w)
+    keep = np.ones(n, bool)
+    acf, band = residual_autocorrelation(e, keep, max_lag=10)
+    assert np.allclose(acf, phi ** np.arange(1, 11), atol=0.01)
+    acf_w, band_w = residual_autocorrelation(w, keep, max_lag=200)
+    assert 0.9 <= np.mean(np.abs(acf_w) <= band_w) <= 1.0
+    # two held-out halves of white noise, with a fitted stretch between them that is
+    # all one value: a join across the gap would show it
+    e2 = w.copy()
+    e2[n // 3: 2 * n // 3] = 50.0
+    keep2 = np.ones(n, bool)
+    keep2[n // 3: 2 * n // 3] = False
+    acf2, band2 = residual_autocorrelation(e2, keep2, max_lag=20)
+    assert np.all(np.abs(acf2) < 4 * band2)
+
+
+def test_lco_explain_on_a_lab_record_writes_the_report_with_its_whiteness_plot(tmp_path,
+                                                                                capsys):
+    """The CLI on the response path: the JSON's whiteness figures, the report's four plots
+    (excerpt, misfit by amplitude, residual spectrum, residual autocorrelation) and the
+    fitted model written back."""
+    import json
+
+    from telemetry_tools.cli import main
+
+    rec, mod, _ = lab.write_lab_case("cubic", SIZES["cubic"][1], 7, tmp_path)
+    out = tmp_path / "report"
+    assert main(["explain", str(rec), "--model", str(mod), "--json", "-o", str(out)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    rs = doc["response"]
+    assert 0 <= rs["whiteness_before"] <= rs["whiteness_after"] <= 1
+    assert (out / "explain.html").read_text().count("Plotly.newPlot") == 4
+    assert load_model(out / "model_fitted.toml").joints[0].law.kind == "cubic"

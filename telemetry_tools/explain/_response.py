@@ -177,6 +177,14 @@ class ResponseEvidence:
     best: str = ""
     fit_span_s: tuple[tuple[float, float], ...] = ()
     test_span_s: tuple[tuple[float, float], ...] = ()
+    # the held-out residual's autocorrelation (first output) at lags 1..n, before and
+    # after, and the share of those lags inside the white band +-1.96 / sqrt(N) (0.95 for
+    # a white residual; NaN when the comparison is band-passed, which colours it)
+    acf_before: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    acf_after: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    acf_band: float = float("nan")
+    whiteness_before: float = float("nan")
+    whiteness_after: float = float("nan")
 
     def candidate_with(self, mechanism: str, parameters) -> CandidateFit | None:
         """The candidate of ``mechanism`` with these fitted ``parameters`` (a hypothesis's)."""
@@ -195,6 +203,8 @@ class ResponseEvidence:
                 "correlation_samples": self.correlation_samples, "best": self.best,
                 "displacement_rms": self.displacement_rms, "rate_rms": self.rate_rms,
                 "friction_smoothing_rate": self.friction_smoothing_rate,
+                "whiteness_before": self.whiteness_before,
+                "whiteness_after": self.whiteness_after,
                 "fit_span_s": [list(s) for s in self.fit_span_s],
                 "test_span_s": [list(s) for s in self.test_span_s],
                 "candidates": [c.to_dict() for c in self.candidates],
@@ -590,11 +600,19 @@ def explain_response(model: LinearModel, drive: ModelDrive, config: ResponseConf
                           fit_span_s=fit_spans, test_span_s=test_spans)
     # the "after" of the plots is the candidate the verdict names (the null if none)
     shown = _named(ev, cfg)[0] or cands[0]
-    curves = _levels_and_spectra(pr, y_lin, _refly(pr, shown, cfg), d_lin, t_s, cfg)
+    y_shown = _refly(pr, shown, cfg)
+    curves = _levels_and_spectra(pr, y_lin, y_shown, d_lin, t_s, cfg)
     tick()
     names = ("level_amplitude", "level_nrmse_before", "level_nrmse_after", "level_log_se",
              "f_hz", "residual_before", "residual_after", "excerpt_t_s", "excerpt")
-    return replace(ev, best=shown.mechanism, **dict(zip(names, curves)))
+    white = {}
+    if pr.band_hz is None:
+        a0, band = residual_autocorrelation(y_lin[:, 0] - pr.meas[:, 0], pr.test)
+        a1, _ = residual_autocorrelation(y_shown[:, 0] - pr.meas[:, 0], pr.test)
+        white = {"acf_before": a0, "acf_after": a1, "acf_band": band,
+                 "whiteness_before": float(np.mean(np.abs(a0) <= band)),
+                 "whiteness_after": float(np.mean(np.abs(a1) <= band))}
+    return replace(ev, best=shown.mechanism, **dict(zip(names, curves)), **white)
 
 
 def _fit_freeplay(pr: _Problem, cfg: ResponseConfig, tau: float, n_fit: int,
@@ -705,6 +723,25 @@ def _levels_and_spectra(pr: _Problem, y_lin, y_fit, d_lin, t_s, cfg):
     sl = slice(lo, min(lo + n_ex, t_s.size))
     ex = np.column_stack([pr.meas[sl, 0], y_lin[sl, 0], y_fit[sl, 0]])
     return la, lb, lf, ls, f, rb, ra, t_s[sl], ex
+
+
+def residual_autocorrelation(e: np.ndarray, keep: np.ndarray, max_lag: int = 50
+                             ) -> tuple[np.ndarray, float]:
+    """The normalised autocorrelation of a residual ``e`` at lags 1..``max_lag`` over the
+    samples ``keep`` marks (pairs with both samples kept: held-out spans stay apart), and
+    the white band's half-width 1.96 / sqrt(N) (Box & Jenkins; Ljung 1999, section 16.6:
+    the residual test of a model whose output error is white measurement noise)."""
+    e = np.where(keep, np.asarray(e, float), 0.0)
+    e = np.where(keep, e - e[keep].mean(), 0.0) if keep.any() else e
+    m = keep.astype(float)
+    n = e.size
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    E, M = np.fft.rfft(e, nfft), np.fft.rfft(m, nfft)
+    num = np.fft.irfft(E * np.conj(E), nfft)[: max_lag + 1]
+    cnt = np.fft.irfft(M * np.conj(M), nfft)[: max_lag + 1]
+    cov = num / np.maximum(np.round(cnt), 1.0)
+    acf = cov[1:] / cov[0] if cov[0] > 0 else np.full(max_lag, np.nan)
+    return acf, 1.96 / math.sqrt(max(int(keep.sum()), 1))
 
 
 # -- locate and name ------------------------------------------------------------------------
