@@ -13,8 +13,8 @@ import numpy as np
 
 from .explain import Explanation
 
-__all__ = ["restoring_line_figure", "windows_figure", "friction_figure", "residual_figure",
-           "response_figures", "report_html", "write_report"]
+__all__ = ["restoring_line_figure", "windows_figure", "modes_figure", "friction_figure",
+           "residual_figure", "response_figures", "report_html", "write_report"]
 
 
 def _go():
@@ -78,6 +78,49 @@ def windows_figure(r: Explanation):
                                      error_y={"type": "data", "array": se}), row=1, col=col)
     fig.update_xaxes(title_text="window's mean joint moment")
     fig.update_layout(title="windowed spectral fits (quiet flight)", height=420)
+    return fig
+
+
+def modes_figure(r: Explanation):
+    """The joint mode's frequency and damping ratio against the window's mean joint
+    moment: the model's at each window's flight condition (open) and what the window's
+    spectral fit implies (filled, with standard errors), by load class. A freeplay dips
+    the frequency near zero load; a friction raises the damping at low amplitude."""
+    go = _go()
+    from plotly.subplots import make_subplots
+
+    ws = [w for w in r.evidence.windows if math.isfinite(w.mode_hz)]
+    if not ws:
+        return None
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("joint mode frequency (Hz)",
+                                                        "joint mode damping ratio (%)"))
+    colours = {"unloaded": "#d62728", "transition": "#ff7f0e", "loaded": "#1f77b4",
+               "unknown": "#7f7f7f"}
+    x_all = [w.moment_mean for w in ws]
+    for col, key in ((1, "hz"), (2, "damping")):
+        scale = 1.0 if key == "hz" else 100.0
+        y = [scale * getattr(w, f"model_mode_{key}") for w in ws]
+        fig.add_trace(go.Scatter(x=x_all, y=y, mode="markers", name="model",
+                                 legendgroup="model", showlegend=col == 1,
+                                 marker={"symbol": "circle-open", "size": 10,
+                                         "color": "#444"}), row=1, col=col)
+    for load, c in colours.items():
+        sel = [w for w in ws if w.load == load]
+        if not sel:
+            continue
+        x = [w.moment_mean for w in sel]
+        for col, key in ((1, "hz"), (2, "damping")):
+            scale = 1.0 if key == "hz" else 100.0
+            val = [scale * getattr(w, f"mode_{key}") for w in sel]
+            se = [scale * getattr(w, f"mode_{key}_se") for w in sel]
+            se = [v if math.isfinite(v) else 0.0 for v in se]
+            fig.add_trace(go.Scatter(x=x, y=val, mode="markers", name=f"fitted, {load}",
+                                     legendgroup=load, showlegend=col == 1,
+                                     marker={"color": c, "size": 8},
+                                     error_y={"type": "data", "array": se}), row=1, col=col)
+    fig.update_xaxes(title_text="window's mean joint moment")
+    fig.update_layout(title="the joint mode against load: the model and the flight",
+                      height=420)
     return fig
 
 
@@ -215,8 +258,8 @@ def report_html(r: Explanation, recording: str = "") -> str:
                      f"<td>{_esc(f.where)}</td><td>{f.value:.4g} {_esc(f.unit)}</td>"
                      f"<td>{f.nominal:.4g}</td><td>{f.se:.3g}</td><td>{f.z:+.1f}</td></tr>")
     parts.append("</table>")
-    figs = [f for f in (restoring_line_figure(r), windows_figure(r), friction_figure(r),
-                        residual_figure(r)) if f is not None] if r.response is None else response_figures(r)
+    figs = [f for f in (restoring_line_figure(r), windows_figure(r), modes_figure(r),
+                        friction_figure(r), residual_figure(r)) if f is not None] if r.response is None else response_figures(r)
     for i, fig in enumerate(figs):
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
     parts.append("<h2>How much better</h2>")

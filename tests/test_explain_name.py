@@ -113,7 +113,8 @@ def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
     from telemetry_tools.explain_report import friction_figure, report_html
 
     assert friction_figure(r) is not None
-    assert report_html(r).count("Plotly.newPlot") == 4  # line, windows, friction, residual
+    # line, windows, modes, friction, residual
+    assert report_html(r).count("Plotly.newPlot") == 5
     from telemetry_tools.explain import flight_fitted_model
 
     fitted, _ = flight_fitted_model(model, "friction", r.naming.hypotheses[0].parameters,

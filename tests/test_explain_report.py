@@ -37,7 +37,7 @@ def test_the_report_is_self_contained_and_follows_where_to_what(report):
     # no resource fetched from anywhere: every script is inline
     assert not re.search(r"<script[^>]+src=", text)
     assert not re.search(r"<link[^>]+href=[\"']https?:", text)
-    assert text.count("Plotly.newPlot") == 3  # line, windows, residual spectrum
+    assert text.count("Plotly.newPlot") == 4  # line, windows, modes, residual spectrum
     assert text.index("What: the mechanisms") < text.index("Where: the findings")
     assert "freeplay" in text and "half_width_deg" in text
 
@@ -68,10 +68,10 @@ def test_the_report_opens_offline_in_headless_chromium_and_shows_its_plots(repor
         while time.monotonic() < deadline:
             plots = driver.find_elements(By.CSS_SELECTOR, "div.js-plotly-plot")
             drawn = driver.find_elements(By.CSS_SELECTOR, "div.js-plotly-plot .main-svg")
-            if len(plots) == 3 and len(drawn) >= 3:
+            if len(plots) == 4 and len(drawn) >= 4:
                 break
             time.sleep(0.5)
-        assert len(plots) == 3, "the three plots did not render"
+        assert len(plots) == 4, "the four plots did not render"
         points = driver.find_elements(By.CSS_SELECTOR, "div.js-plotly-plot .scatterlayer .point")
         assert len(points) > 10  # the windows' markers
         ARTIFACTS.mkdir(parents=True, exist_ok=True)

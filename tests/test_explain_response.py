@@ -369,3 +369,25 @@ def test_lco_explain_on_a_lab_record_writes_the_report_with_its_whiteness_plot(t
     assert 0 <= rs["whiteness_before"] <= rs["whiteness_after"] <= 1
     assert (out / "explain.html").read_text().count("Plotly.newPlot") == 4
     assert load_model(out / "model_fitted.toml").joints[0].law.kind == "cubic"
+
+
+def test_the_joint_mode_a_fit_implies_against_the_oscillator_formula(tmp_path):
+    """joint_mode on x'' + c x' + k x = u: the damped frequency sqrt(k - c^2/4) / 2 pi and
+    the damping ratio c / (2 sqrt k), at nominal and with the joint's stiffness psi k and
+    the damping c + eta k / omega_j (omega_j the nominal damped frequency), the change
+    the windowed spectral fit makes."""
+    from telemetry_tools.explain._whittle import joint_mode
+
+    model = oscillator_model(tmp_path, K, C)
+    j = model.joint()
+
+    def formula(k, c):
+        return math.sqrt(k - c * c / 4) / (2 * math.pi), c / (2 * math.sqrt(k))
+
+    f0, z0 = joint_mode(model, {}, j)
+    assert (f0, z0) == pytest.approx(formula(K, C), rel=1e-9)
+    psi, eta = 0.7, 0.05
+    f1, z1 = joint_mode(model, {}, j, psi, eta)
+    assert (f1, z1) == pytest.approx(formula(psi * K, C + eta * K / (2 * math.pi * f0)),
+                                     rel=1e-9)
+    assert all(math.isnan(v) for v in joint_mode(model, {}, j, float("nan"), 0.0))

@@ -87,7 +87,13 @@ class Explanation:
                          "load_sigma": w.load_sigma, "amplitude": w.amplitude,
                          "stiffness_ratio": w.fit.psi, "stiffness_ratio_se": w.fit.psi_se,
                          "loss_factor": w.fit.eta, "loss_factor_se": w.fit.eta_se,
-                         "likelihood_ratio": 2 * (w.fit.nll_nominal - w.fit.nll)}
+                         "likelihood_ratio": 2 * (w.fit.nll_nominal - w.fit.nll),
+                         "rate_amplitude": w.rate_amplitude,
+                         "model_mode_hz": w.model_mode_hz,
+                         "model_mode_damping": w.model_mode_damping,
+                         "mode_hz": w.mode_hz, "mode_hz_se": w.mode_hz_se,
+                         "mode_damping": w.mode_damping,
+                         "mode_damping_se": w.mode_damping_se}
                         for w in ev.windows],
             "restoring_line": None if line is None else {
                 "nominal_stiffness": line.nominal_stiffness,

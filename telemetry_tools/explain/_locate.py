@@ -29,7 +29,7 @@ from ._drive import ModelDrive
 from ._model import Joint, LinearModel
 from ._friction import SlidingFriction, rate_noise_rms, sliding_friction
 from ._restoring import LoadLine, RestoringLine, load_line, restoring_line
-from ._whittle import WindowFit, fit_window, joint_matrices, transfer
+from ._whittle import WindowFit, fit_window, joint_matrices, joint_mode, transfer
 
 __all__ = ["LocateConfig", "Finding", "WindowEvidence", "Evidence", "locate",
            "joint_measurements"]
@@ -126,6 +126,14 @@ class WindowEvidence:
     schedule: Mapping[str, float]
     fit: WindowFit
     rate_amplitude: float = float("nan")  # the rate's vibration rms, less the sensor noise
+    # the joint mode's frequency (Hz) and damping ratio: the model's at the window's flight
+    # condition, and those its fit implies (each with a standard error from psi's and eta's)
+    model_mode_hz: float = float("nan")
+    model_mode_damping: float = float("nan")
+    mode_hz: float = float("nan")
+    mode_hz_se: float = float("nan")
+    mode_damping: float = float("nan")
+    mode_damping_se: float = float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,6 +277,24 @@ def _band(model: LinearModel, p: Mapping[str, float], rate_hz: float) -> tuple[f
     return lo, hi
 
 
+def _modes_of(model: LinearModel, p: Mapping[str, float], j: Joint, fit: WindowFit
+              ) -> tuple[float, ...]:
+    """The joint mode's (frequency, damping) in the model and as the window's fit has it,
+    with standard errors by perturbing psi and eta one standard error each."""
+    f0, z0 = joint_mode(model, p, j)
+    f1, z1 = joint_mode(model, p, j, fit.psi, fit.eta)
+    dev = []
+    for dpsi, deta in ((fit.psi_se, 0.0), (0.0, fit.eta_se)):
+        if math.isfinite(dpsi) and math.isfinite(deta):
+            dev.append(joint_mode(model, p, j, fit.psi + dpsi, fit.eta + deta))
+    if dev and math.isfinite(f1):
+        se_f = math.sqrt(sum((a - f1) ** 2 for a, _ in dev))
+        se_z = math.sqrt(sum((b - z1) ** 2 for _, b in dev))
+    else:
+        se_f = se_z = float("nan")
+    return f0, z0, f1, se_f, z1, se_z
+
+
 def _mean_se(x: np.ndarray) -> tuple[float, float]:
     """Mean and its standard error from the scatter of windows (each window's own error
     bar from the likelihood is optimistic: it leaves out model error)."""
@@ -375,7 +401,7 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
         else:
             amp = amp_rate = float("nan")
         windows.append(WindowEvidence(int(t[a]), int(t[a + n_w - 1]), mm, ls, load, amp, p,
-                                      fit, amp_rate))
+                                      fit, amp_rate, *_modes_of(model, p, j, fit)))
         if progress is not None:
             progress(i + 1, len(starts))
 

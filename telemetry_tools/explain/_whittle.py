@@ -18,6 +18,7 @@ Pure numpy and scipy.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -29,7 +30,7 @@ from ._model import Joint, LinearModel
 from ._spectra import input_psd
 
 __all__ = ["joint_matrices", "transfer", "auto_spectra", "WindowFit", "fit_window",
-           "joint_mode_hz"]
+           "joint_mode_hz", "joint_mode"]
 
 
 def joint_matrices(model: LinearModel, p: Mapping[str, float],
@@ -98,6 +99,28 @@ def joint_mode_hz(model: LinearModel, p: Mapping[str, float], joint: Joint) -> f
         raise ValidationError(f"model {model.name!r}: no oscillatory mode at {dict(p)}")
     part = np.abs(joint.displacement @ V[:, osc]) / np.linalg.norm(V[:, osc], axis=0)
     return float(w[osc][np.argmax(part)].imag / (2 * np.pi))
+
+
+def joint_mode(model: LinearModel, p: Mapping[str, float], joint: Joint, psi: float = 1.0,
+               eta: float = 0.0) -> tuple[float, float]:
+    """Frequency (Hz) and damping ratio of the mode that moves ``joint`` most, with the
+    joint's stiffness ``psi`` times nominal and an added loss factor ``eta`` at the nominal
+    joint mode (the change :func:`fit_window` fits): the modal frequency and damping a
+    window's fit implies, against the model's (psi 1, eta 0). NaN where the changed model
+    has no oscillatory mode or the change is not finite."""
+    if not (math.isfinite(psi) and math.isfinite(eta) and psi > 0):
+        return float("nan"), float("nan")
+    w_j = 2 * np.pi * joint_mode_hz(model, p, joint)
+    K = joint.stiffness
+    A = joint_matrices(model, p, {joint.name: ((psi - 1.0) * K, eta * K / w_j)})[0]
+    w, V = np.linalg.eig(A)
+    osc = w.imag > 1e-6
+    if not np.any(osc):
+        return float("nan"), float("nan")
+    part = np.abs(joint.displacement @ V[:, osc]) / np.linalg.norm(V[:, osc], axis=0)
+    lam = w[osc][np.argmax(part)]
+    # the damped frequency (where the spectrum peaks) and the damping ratio
+    return float(lam.imag / (2 * np.pi)), float(-lam.real / abs(lam))
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays
