@@ -249,6 +249,15 @@ def run_case(case: Case, tmp: Path) -> dict:
         closure = {"before": f0.misfit_before, "after": f0.misfit_after, "true": m_true,
                    "closed": (f0.misfit_before - f0.misfit_after)
                    / max(f0.misfit_before - m_true, 1e-12)}
+    elif r.fits and r.fits[0].mechanism == case.mechanism == "friction" and \
+            r.evidence.friction is not None:
+        # the friction's held-out check: the gauge beyond K d on the fast samples, with the
+        # level at the fit and at the truth (the other terms refitted on the fitting half)
+        f0 = r.fits[0]
+        m_true = r.evidence.friction.held_out_rms(case.truth["coulomb_moment"])
+        closure = {"before": f0.misfit_before, "after": f0.misfit_after, "true": m_true,
+                   "closed": (f0.misfit_before - f0.misfit_after)
+                   / max(f0.misfit_before - m_true, 1e-12)}
     return {"family": case.family, "truth": case.mechanism, "size": case.size,
             "seed": case.seed, "verdict": r.naming.verdict, "named": r.naming.top,
             "pair": list(r.naming.pair), "parameters": dict(top.parameters) if top else {},
@@ -330,12 +339,14 @@ def report(rows: list[dict], family: str) -> None:
         print(f"parameter {k}: |error| median {100 * np.median(v):.1f} %, max "
               f"{100 * v.max():.1f} % over {v.size} (target {100 * TARGETS[k]:.0f} %), within "
               f"target {int(np.sum(v <= TARGETS[k]))}/{v.size}")
-    cl = [r["closure"] for r in rows if r.get("closure")]
-    if cl:
-        c = np.array([x["closed"] for x in cl])
-        print(f"held-out misfit closed (static laws: (analyst - fitted) / (analyst - true), "
-              f"target >= 70 %): median {100 * np.median(c):.0f} %, min {100 * c.min():.0f} % "
-              f"over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}")
+    for what, pick in (("static laws", lambda r: r["truth"] != "friction"),
+                       ("friction, gauge against the rate", lambda r: r["truth"] == "friction")):
+        cl = [r["closure"] for r in rows if r.get("closure") and pick(r)]
+        if cl:
+            c = np.array([x["closed"] for x in cl])
+            print(f"held-out misfit closed ({what}: (analyst - fitted) / (analyst - true), "
+                  f"target >= 70 %): median {100 * np.median(c):.0f} %, min "
+                  f"{100 * c.min():.0f} % over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}")
     flagged = sum(r["flagged"] > 0 for r in rows)
     print(f"flagged by the detectors (LCO or damping drop): {flagged} of {len(rows)}; truth's "
           f"largest surface oscillation {max(r['truth_max_oscillation_deg'] for r in rows):.3f} "

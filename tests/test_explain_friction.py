@@ -65,6 +65,19 @@ def test_level_and_where_it_sits(follows):
     assert hi - lo > 4.0
 
 
+def test_held_out_the_true_level_fits_best():
+    d, s, m = _record(13, level=4.0)
+    fr = sliding_friction(d, s, m, K, RATE, BAND)
+    levels = np.linspace(0.0, 8.0, 81)
+    rms = np.array([fr.held_out_rms(x) for x in levels])
+    # the held-out misfit, a parabola in the level, is least near the truth, and the
+    # level fitted on the other half is near that least
+    assert levels[np.argmin(rms)] == pytest.approx(4.0, abs=0.4)
+    assert fr.level_fit_half == pytest.approx(4.0, rel=0.1)
+    assert fr.held_out_rms(fr.level_fit_half) < fr.held_out_rms(0.0) < fr.misfit_analyst
+    assert fr.delta_aic > 10
+
+
 def test_a_regularised_law_reads_its_sliding_level():
     # tanh(v / v_s) with v_s well below the noise threshold: the fast samples slide
     d, s, m = _record(12, level=4.0, law="tanh", v_s=2e-3)

@@ -110,6 +110,11 @@ def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
     assert r.naming.hypotheses[0].parameters["coulomb_moment"] == pytest.approx(
         1.0 * span, rel=0.2)
     assert abs(fr.level - span) < 0.2 * span and fr.z > 5
+    # its fit: held out, the level removes misfit and earns its parameter
+    (fit,) = r.fits
+    assert fit.mechanism == "friction" and fit.improvement > 0.1 and fit.delta_aic > 10
+    lo, hi = fit.intervals["coulomb_moment"]
+    assert lo < fr.level < hi
     from telemetry_tools.explain_report import friction_figure, report_html
 
     assert friction_figure(r) is not None

@@ -26,7 +26,7 @@ from ._locate import Evidence
 from ._model import JointLaw, LinearModel
 from ._name import Hypothesis
 
-__all__ = ["MechanismFit", "static_law", "fit_static", "held_out_split",
+__all__ = ["MechanismFit", "static_law", "fit_static", "fit_friction", "held_out_split",
            "flight_fitted_model"]
 
 STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
@@ -250,3 +250,22 @@ def flight_fitted_model(model: LinearModel, mechanism: str, parameters: Mapping[
                            "lco explain (flight path)").strip(" +")
     return replace(model, joints=tuple(nj if x is j else x for x in model.joints), meta=meta,
                    name=f"{model.name}+{mechanism}"), tuple(notes)
+
+
+def fit_friction(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
+    """A named friction's fit from the gauge against the rate's sign (``ev.friction``): the
+    level with its 95 % interval (1.96 standard errors allowing for serial correlation),
+    the held-out rms of the gauge beyond ``K d`` on the fast samples before (``K d``
+    alone) and after (the level fitted on the other blocks, with the stiffness and viscous
+    terms), and ΔAIC on the fitting blocks. None for another mechanism, without the
+    reading, or with too few fast samples to hold half out."""
+    fr = ev.friction
+    if hyp.mechanism != "friction" or fr is None or not math.isfinite(fr.level_fit_half):
+        return None
+    lo, hi = fr.level - 1.96 * fr.level_se, fr.level + 1.96 * fr.level_se
+    split = ev.finding("restoring_line", "split")
+    return MechanismFit("friction", {"coulomb_moment": fr.level},
+                        {"coulomb_moment": (lo, hi)}, fr.misfit_analyst,
+                        fr.held_out_rms(fr.level_fit_half),
+                        "held-out rms of the gauge beyond K d (fast samples, filtered)",
+                        split.unit if split else "", fr.delta_aic)

@@ -52,7 +52,11 @@ class SlidingFriction:
     was fitted on; ``threshold_rate`` the rate (rad/s) below which a sample was left out
     (``threshold`` times the band-passed rate's noise rms); ``damping`` the viscous term
     fitted beside it (moment per rad/s). ``v_bins``, ``r_bins``: the residual's mean in
-    bins of the chosen rate (for the report's plot).
+    bins of the chosen rate (for the report's plot). The held-out check: the level fitted
+    on alternate ``block_s`` blocks (``level_fit_half``), the rms it leaves on the others
+    (:meth:`held_out_rms`), the rms there with the analyst's ``K d`` alone
+    (``misfit_analyst``), and the Akaike criterion of ``K d`` less the fit's on the
+    fitting half (``delta_aic``; samples counted at their effective number).
     """
 
     level: float
@@ -66,10 +70,22 @@ class SlidingFriction:
     damping: float
     v_bins: np.ndarray
     r_bins: np.ndarray
+    held_out_moments: tuple[float, float, float] = (float("nan"),) * 3
+    level_fit_half: float = float("nan")
+    delta_aic: float = float("nan")
+    misfit_analyst: float = float("nan")  # the held-out rms with K d alone (nothing fitted)
 
     @property
     def z(self) -> float:
         return self.level / self.level_se if self.level_se > 0 else float("nan")
+
+    def held_out_rms(self, level: float) -> float:
+        """The rms the regression leaves on the held-out fast samples with the level set to
+        ``level`` (its other terms fitted on the fitting half): 0 is the analyst's model
+        with its stiffness and viscous terms refitted, ``level_fit_half`` the fit."""
+        a, b, c = self.held_out_moments
+        return math.sqrt(max(a - 2 * level * b + level * level * c, 0.0))
+
 
 
 def _rate(x: np.ndarray, sos: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -120,7 +136,7 @@ def _hac_se(X: np.ndarray, y: np.ndarray, mask: np.ndarray, coef: np.ndarray,
 
 def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffness: float,
                      rate_hz: float, band_hz: tuple[float, float], *, threshold: float = 3.0,
-                     min_samples: int = 200,
+                     min_samples: int = 200, block_s: float = 2.0,
                      noise_rms: float | None = None) -> SlidingFriction | None:
     """Fit the Coulomb level of a joint's friction from its measured relative
     displacement ``d``, the surface's position ``surface`` (relative to the structure;
@@ -130,11 +146,14 @@ def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffnes
     Parameters
     ----------
     band_hz : the band the structure responds in (the rate is band-passed to it; the
-        regression is high-passed at half its lower edge, which leaves the static load out).
+        regression is filtered from half its lower edge, which leaves the static load out,
+        to twice its top).
     threshold : a sample is used when its band-passed rate exceeds this many times the
         rate's noise rms.
     noise_rms : the rate's noise rms (rad/s) when known; by default read from the
         position's high band (:func:`rate_noise_rms`), the larger of the two rates'.
+    block_s : the level is also fitted on alternate blocks of this length and its misfit
+        measured on the others (``held_out_rms``, ``misfit_analyst``, ``delta_aic``).
 
     Returns
     -------
@@ -190,6 +209,34 @@ def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffnes
     coef, _ = fit(which, mask)
     se = _hac_se(np.column_stack(base + [cols[which]]), y, mask, coef,
                  lags=int(math.ceil(rate_hz / (0.5 * band_hz[0]))))
+    # held out: fitted on alternate blocks of block_s, measured on the others. Given a
+    # level F, the nuisance terms refitted on the fitting half leave on the held-out half
+    # the residual e0 - F g (both linear in F), so three moments give its rms at any F.
+    blk = (np.arange(d.size) // max(int(round(block_s * rate_hz)), 1)) % 2 == 0
+    fit_m, test_m = mask & blk, mask & ~blk
+    held = (float("nan"),) * 3
+    level_fit = aic = before = float("nan")
+    Xb, sc = np.column_stack(base), cols[which]
+    if fit_m.sum() >= min_samples // 2 and test_m.sum() >= min_samples // 2:
+        a = np.linalg.lstsq(Xb[fit_m], y[fit_m], rcond=None)[0]
+        b = np.linalg.lstsq(Xb[fit_m], sc[fit_m], rcond=None)[0]
+        e0, g = y[test_m] - Xb[test_m] @ a, sc[test_m] - Xb[test_m] @ b
+        held = (float(np.mean(e0 * e0)), float(np.mean(e0 * g)), float(np.mean(g * g)))
+        before = float(np.sqrt(np.mean(y[test_m] ** 2)))
+        # the level from the fitting half alone (Frisch-Waugh: on the partialled sign)
+        ef, gf = y[fit_m] - Xb[fit_m] @ a, sc[fit_m] - Xb[fit_m] @ b
+        level_fit = float(ef @ gf / (gf @ gf)) if gf @ gf > 0 else float("nan")
+        # Akaike on the fitting half against the analyst's K d (no term), its samples
+        # counted as independent ones at the ratio of the i.i.d. to the serial-correlation-
+        # aware variance of the level
+        rss0 = float(y[fit_m] @ y[fit_m])
+        rss1 = float(np.sum((ef - level_fit * gf) ** 2))
+        se_iid = math.sqrt(rss1 / max(fit_m.sum() - 3, 1) / float(gf @ gf))
+        se_hac = _hac_se(np.column_stack(base + [sc]), y, fit_m,
+                         np.concatenate([a - level_fit * b, [level_fit]]),
+                         lags=int(math.ceil(rate_hz / (0.5 * band_hz[0]))))
+        n_eff = fit_m.sum() * min((se_iid / se_hac) ** 2, 1.0) if se_hac > 0 else 0.0
+        aic = float(n_eff * math.log(rss0 / rss1) - 2 * 3) if rss1 > 0 and n_eff else aic
     v = v_j if which == "joint" else v_s
     edges = np.quantile(v[mask], np.linspace(0, 1, 17))
     k = np.clip(np.searchsorted(edges, v[mask], side="right") - 1, 0, 15)
@@ -200,4 +247,4 @@ def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffnes
                        for i in range(16)])
     return SlidingFriction(float(coef[2]), se, which, res["joint"], res["surface"],
                            int(common.sum()), int(mask.sum()), float(thr), float(coef[1]),
-                           v_bins, r_bins)
+                           v_bins, r_bins, held, level_fit, aic, before)
