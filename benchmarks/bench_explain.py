@@ -239,7 +239,7 @@ def run_case(case: Case, tmp: Path) -> dict:
     closure = {}
     law = case.truth.pop("law", None)
     if r.fits and law is not None and r.evidence.line is not None and \
-            r.fits[0].mechanism == case.mechanism:
+            r.fits[0].mechanism == case.mechanism != "friction":
         from telemetry_tools.explain._fit import held_out_split, static_law
 
         f0, line = r.fits[0], r.evidence.line
@@ -255,9 +255,12 @@ def run_case(case: Case, tmp: Path) -> dict:
         # level at the fit and at the truth (the other terms refitted on the fitting half)
         f0 = r.fits[0]
         m_true = r.evidence.friction.held_out_rms(case.truth["coulomb_moment"])
+        # (undefined when the truth itself does not beat the analyst's K d held out: a
+        # level below what the held-out half can show)
+        gain = f0.misfit_before - m_true
         closure = {"before": f0.misfit_before, "after": f0.misfit_after, "true": m_true,
-                   "closed": (f0.misfit_before - f0.misfit_after)
-                   / max(f0.misfit_before - m_true, 1e-12)}
+                   "closed": (f0.misfit_before - f0.misfit_after) / gain
+                   if gain > 0.01 * f0.misfit_before else float("nan")}
     return {"family": case.family, "truth": case.mechanism, "size": case.size,
             "seed": case.seed, "verdict": r.naming.verdict, "named": r.naming.top,
             "pair": list(r.naming.pair), "parameters": dict(top.parameters) if top else {},
@@ -342,11 +345,15 @@ def report(rows: list[dict], family: str) -> None:
     for what, pick in (("static laws", lambda r: r["truth"] != "friction"),
                        ("friction, gauge against the rate", lambda r: r["truth"] == "friction")):
         cl = [r["closure"] for r in rows if r.get("closure") and pick(r)]
-        if cl:
-            c = np.array([x["closed"] for x in cl])
+        c = np.array([x["closed"] for x in cl])
+        undefined = int(np.sum(~np.isfinite(c)))
+        c = c[np.isfinite(c)]
+        if c.size:
             print(f"held-out misfit closed ({what}: (analyst - fitted) / (analyst - true), "
                   f"target >= 70 %): median {100 * np.median(c):.0f} %, min "
-                  f"{100 * c.min():.0f} % over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}")
+                  f"{100 * c.min():.0f} % over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}"
+                  + (f"; undefined in {undefined} (the truth no better than the analyst's "
+                     "model held out)" if undefined else ""))
     flagged = sum(r["flagged"] > 0 for r in rows)
     print(f"flagged by the detectors (LCO or damping drop): {flagged} of {len(rows)}; truth's "
           f"largest surface oscillation {max(r['truth_max_oscillation_deg'] for r in rows):.3f} "
