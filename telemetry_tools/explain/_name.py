@@ -136,6 +136,10 @@ class Naming:
 
 
 _CAP = 30.0  # a signature counts at most this many standard errors
+# A gap anywhere in the joint's load path parts its static line the same way: the model's
+# sensors see only the joint's two ends (surface and command), not the point between them.
+_WHERE_GAP = ("a gap in the joint's load path: at the hinge, or backlash in the actuator's "
+              "gearing; sensors at the joint's two ends cannot tell these apart")
 
 
 def _sig(f: Finding | None) -> float:
@@ -251,7 +255,8 @@ def name_mechanisms(ev: Evidence, config: NameConfig | None = None) -> Naming:
             "freeplay", fp_score, fp_params, tuple(fp_for),
             tuple(fp_against + ([] if not friction_ok else
                                 ["the joint is also stiffer and more damped than nominal"])),
-            f"freeplay +-{gap_deg:.3g} deg at joint {ev.joint}: {'; '.join(fp_for)}"))
+            f"freeplay +-{gap_deg:.3g} deg at joint {ev.joint}: {'; '.join(fp_for)} "
+            f"({_WHERE_GAP})"))
     if friction_ok:
         hyps.append(Hypothesis(
             "friction", fr_score, fr_params, tuple(fr_for),
