@@ -37,7 +37,7 @@ from .atmosphere import G0_MPS2
 from .scenario import Scenario
 from .section import SingleDof, TypicalSection
 
-__all__ = ["export_linear_model"]
+__all__ = ["export_linear_model", "fitted_scenario_document"]
 
 #: the names the exported model's schedule variables carry
 RHO, RHO_U, RHO_U2, SPEED = "rho_pg", "rho_v_pg", "rho_v2_pg", "v"
@@ -223,3 +223,69 @@ def export_linear_model(scenario: Scenario) -> LinearModel:
         noise=tuple(noise), joints=(joint,), source=f"export of {s.source}",
         meta={"description": desc}, E=E,
         G=None if zeros_g else ScheduledMatrix(np.array(G_rows)))
+
+
+def fitted_scenario_document(doc: dict, mechanism: str, parameters: dict
+                             ) -> tuple[dict | None, tuple[str, ...]]:
+    """The scenario document ``doc`` (a parsed scenario TOML) as the analyst's model that
+    ``lco explain`` compared with, plus the mechanism it named: flyable by ``lco simulate``.
+
+    The analyst's model is the scenario's linear part (:func:`export_linear_model`: its
+    elements off, its sensors without calibration errors), so every element is switched
+    off and the strain gauge's gain error, offset and near-zero nonlinearity are zeroed;
+    then the named mechanism is added, from ``parameters`` in the naming's units (angles in
+    deg, moments in N·m over the whole span): a freeplay element at the hinge; a LuGre
+    friction of Coulomb level ``coulomb_moment`` / span with no Stribeck excess (fs = fc;
+    flight data read the sliding level only), its bristle constants from the scenario's own
+    LuGre element when it has one; a cubic spring replacing the hinge spring; or the
+    gauge's offset or nonlinearity. A delay, a missing mode or the null have no element:
+    the document is None, with a note saying so. Freeplay with friction adds both
+    elements."""
+    import copy
+
+    import tomli_w
+
+    from .scenario import parse_scenario
+
+    s = parse_scenario(tomli_w.dumps(doc), "<scenario>")
+    st = s.structure
+    node = st.dof_names[st.hinge_dof]
+    span = st.span_m
+    k_h = st.hinge_stiffness_nm_per_rad()
+    out = copy.deepcopy(doc)
+    elements = [dict(e, enabled=False) for e in out.get("elements", [])]
+    gauge = out.setdefault("sensors", {}).setdefault("strain_gauge", {})
+    gauge.update(gain_error=0.0, offset_nm=0.0, nonlinearity_nm=0.0)
+    p = parameters
+    added = []
+    if mechanism in ("freeplay", "freeplay_with_friction"):
+        added.append({"type": "freeplay", "node": node, "other": "command",
+                      "half_width_deg": float(p["half_width_deg"]),
+                      "center_deg": float(p.get("centre_deg", 0.0)), "stiffness": "hinge"})
+    if mechanism in ("friction", "freeplay_with_friction") and "coulomb_moment" in p:
+        fc = max(float(p["coulomb_moment"]), 0.0) / span
+        own = next((e for e in doc.get("elements", []) if e.get("type") == "lugre"), {})
+        added.append({"type": "lugre", "node": node, "other": "command", "fc": fc, "fs": fc,
+                      "vs": float(own.get("vs", 0.01)),
+                      "sigma0": float(own.get("sigma0", 1.0e6)),
+                      "sigma1": float(own.get("sigma1", 1.0e3)),
+                      "sigma2": float(own.get("sigma2", 0.0))})
+    if mechanism.startswith("cubic"):
+        added.append({"type": "cubic", "node": node, "other": "command", "k_linear": k_h,
+                      "k_cubic": float(p["k_cubic_ratio"]) * k_h})
+    if mechanism == "gauge_bias":
+        gauge["offset_nm"] = float(p["bias"])
+    if mechanism == "gauge_nonlinearity":
+        gauge["nonlinearity_nm"] = float(p["amplitude"])
+        if "width" in p:
+            gauge["nonlinearity_width_nm"] = float(p["width"])
+    if not added and mechanism not in ("gauge_bias", "gauge_nonlinearity"):
+        return None, (f"{mechanism} has no element in a scenario (a delay, a missing mode "
+                      "or the linear model's own parameters): no fitted scenario is written",)
+    out["elements"] = elements + added
+    sc = out.setdefault("scenario", {})
+    sc["name"] = f"{sc.get('name', 'scenario')}_fitted"
+    sc["description"] = (f"{sc.get('description', '')} + {mechanism} fitted by lco explain "
+                         "(elements off and the gauge calibrated, as the analyst's model "
+                         "was)").strip(" +")
+    return out, ()

@@ -227,6 +227,21 @@ def _load_model_or_scenario(ref: str):
     return export_linear_model(load_scenario(ref))
 
 
+def _scenario_document(ref: str) -> dict | None:
+    """The TOML document of ``ref`` when it names a scenario (a file that is not a model
+    file, or a built-in name); None for a model file."""
+    import tomllib
+    from importlib import resources
+    from pathlib import Path
+
+    path = Path(ref)
+    if path.is_file():
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        return None if ("matrices" in doc or "states" in doc) else doc
+    res = resources.files("simulator.scenarios") / f"{ref}.toml"
+    return tomllib.loads(res.read_text(encoding="utf-8")) if res.is_file() else None
+
+
 def _cmd_explain(args) -> int:
     import tomllib
     from pathlib import Path
@@ -285,6 +300,20 @@ def _cmd_explain(args) -> int:
                 print(f"note: {note}", file=sys.stderr)
             if fitted is not None:
                 written.append(save_model(fitted, out / "model_fitted.toml"))
+            sc_doc = _scenario_document(args.model)
+            if sc_doc is not None:
+                # a scenario as the model: the element added to it, flyable by lco simulate
+                import tomli_w
+
+                from simulator.export import fitted_scenario_document
+
+                sdoc, notes = fitted_scenario_document(sc_doc, top.mechanism, params)
+                for note in notes:
+                    print(f"note: {note}", file=sys.stderr)
+                if sdoc is not None:
+                    path = out / "scenario_fitted.toml"
+                    path.write_text(tomli_w.dumps(sdoc), encoding="utf-8")
+                    written.append(path)
         print(", ".join(str(p) for p in written), file=sys.stderr)
     print(json.dumps(doc, indent=1, allow_nan=False) if args.json else result.summary())
     return 0

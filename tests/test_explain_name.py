@@ -93,12 +93,35 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control, tmp_path
         math.radians(fit.parameters["half_width_deg"]), rel=1e-9)
     p = {v.name: 1.0 for v in model.schedule}
     assert np.array_equal(back.A.at(p), model.A.at(p))
+    # the scenario with the element added: flown again and explained, it gives the gap back
+    import tomllib
+    from importlib import resources
+
+    from simulator.export import fitted_scenario_document
+    from simulator.scenario import parse_scenario
+    import tomli_w
+
+    doc = tomllib.loads((resources.files("simulator.scenarios")
+                         / "ht_clearance_lco_free.toml").read_text(encoding="utf-8"))
+    sdoc, notes = fitted_scenario_document(doc, "freeplay", dict(fit.parameters))
+    assert notes == ()
+    s2 = parse_scenario(tomli_w.dumps(sdoc), "fitted")
+    on = [e for e in s2.elements if e.enabled]
+    assert len(on) == 1 and type(on[0]).__name__ == "Freeplay"
+    assert math.degrees(on[0].half_width_rad) == pytest.approx(
+        fit.parameters["half_width_deg"], rel=1e-9)
+    sim2 = FlightSimulator(replace(s2, test_points=s2.test_points[:1]))
+    again = explain(model, sim2.run(), sim2.registry)
+    assert again.naming.top == "freeplay"
+    assert again.fits[0].parameters["half_width_deg"] == pytest.approx(
+        fit.parameters["half_width_deg"], rel=0.1)
+    assert fitted_scenario_document(doc, "missing_mode", {"frequency_hz": 17.0})[0] is None
     # a gauge's bias is an output map, not a joint element: nothing is written
     none, why = flight_fitted_model(model, "gauge_bias", {"bias": 3.0}, r.evidence)
     assert none is None and "not an element" in why[0]
 
 
-def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
+def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge(tmp_path):
     # LuGre (Canudas de Wit et al. 1995), Coulomb level 1 N·m per span, static 1.5: the
     # sweep drives the joint well past its Stribeck speed, where it holds the Coulomb level
     model, blocks, sim = _flight("friction", 1.0)
@@ -127,6 +150,21 @@ def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge():
     law = fitted.joint().law
     assert law.kind == "friction" and law.parameters["level"] == pytest.approx(fr.level)
     assert 0 < law.parameters["smoothing_rate"] < fr.threshold_rate
+    # through the CLI, the scenario as the model: both write-backs
+    import tomllib
+
+    from telemetry_tools.cli import main
+    from telemetry_tools.explain import load_model
+    from telemetry_tools.mcap_io import write_recording
+
+    rec = tmp_path / "friction.mcap"
+    write_recording(rec, blocks, registry=sim.registry, metadata=sim.metadata)
+    out = tmp_path / "out"
+    assert main(["explain", str(rec), "--model", "ht_clearance_lco_free", "-o", str(out)]) == 0
+    assert load_model(out / "model_fitted.toml").joint().law.kind == "friction"
+    sdoc = tomllib.loads((out / "scenario_fitted.toml").read_text(encoding="utf-8"))
+    (lugre,) = [e for e in sdoc["elements"] if e.get("enabled", True)]
+    assert lugre["type"] == "lugre" and lugre["fc"] == pytest.approx(fr.level / span, rel=0.05)
 
 
 def test_a_gauge_bias_is_named_and_read(control):
