@@ -11,6 +11,12 @@ the misfit (rms of the measured moment less the law's) measured on the other, be
 shown on the excited stretch's second half: the outputs' rms error of the linear model
 driven by the measured inputs, without and with the delay.
 
+A friction's fit is its reading against the rate's sign (``_friction``), held out on the
+same blocks (:func:`fit_friction`). A missing mode is fitted to the windows' residual
+spectra as an added resonance by Whittle likelihood on alternate windows and measured on
+the others (:func:`fit_missing_mode`). The named joint element is written back into the
+model by :func:`flight_fitted_model`.
+
 Pure: arrays in, a :class:`MechanismFit` out.
 """
 
@@ -26,7 +32,8 @@ from ._locate import Evidence
 from ._model import JointLaw, LinearModel
 from ._name import Hypothesis
 
-__all__ = ["MechanismFit", "static_law", "fit_static", "fit_friction", "held_out_split",
+__all__ = ["MechanismFit", "static_law", "fit_static", "fit_friction", "fit_missing_mode",
+           "held_out_split",
            "flight_fitted_model"]
 
 STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
@@ -269,3 +276,121 @@ def fit_friction(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
                         fr.held_out_rms(fr.level_fit_half),
                         "held-out rms of the gauge beyond K d (fast samples, filtered)",
                         split.unit if split else "", fr.delta_aic)
+
+
+_OVER = 16  # the fine grid's points per Welch bin
+
+
+def _hann_kernel(n_bins: int = 4) -> np.ndarray:
+    """A Hann-windowed segment's power response, on a grid of 1/_OVER bin over +-n_bins
+    bins, normalised to sum 1: how a Welch bin sees the frequencies about it (in bin
+    units, nearly the same for any segment length)."""
+    n = 256
+    w = np.hanning(n)
+    W = np.abs(np.fft.fft(w, n * _OVER)) ** 2
+    W = np.fft.fftshift(W)
+    mid = W.size // 2
+    k = W[mid - n_bins * _OVER: mid + n_bins * _OVER + 1]
+    return k / k.sum()
+
+
+def _resonance(f: np.ndarray, f_e: float, zeta: float) -> np.ndarray:
+    """|1 / (1 - x^2 + 2 j zeta x)|^2, x = f / f_e, as Welch bins at ``f`` see it (the mode
+    can be narrower than a bin): averaged through the Hann segment's power response."""
+    df = float(f[1] - f[0])
+    kern = _hann_kernel()
+    half = (kern.size - 1) // 2
+    nu = (f[0] - half * df / _OVER) + np.arange((f.size - 1) * _OVER + kern.size) * df / _OVER
+    x = nu / f_e
+    fine = 1.0 / ((1 - x * x) ** 2 + (2 * zeta * x) ** 2)
+    return np.convolve(fine, kern[::-1], mode="valid")[::_OVER][: f.size]
+
+
+def _mode_deviance(r: np.ndarray, k: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Whittle deviance of Welch ratios ``r`` (bins x outputs) with ``k`` segments against
+    their expectation ``e``: 2 k (r/e - log(r/e) - 1), 0 where they agree."""
+    q = np.maximum(r, 1e-300) / e
+    return 2.0 * k * (q - np.log(q) - 1.0)
+
+
+def fit_missing_mode(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
+    """A named missing mode's fit to the windows' residual spectra (measured over fitted,
+    each output): an added resonance, ``1 + a_k |L(f; f_e, zeta)|^2`` per output ``k``,
+    fitted by Whittle likelihood (Gamma-distributed Welch ratios) on alternate windows and
+    measured on the others as the deviance per bin before (the model: ratio 1) and after;
+    the frequency's 95 % interval by profile likelihood; ΔAIC on the fitting windows. The
+    resonance sits on a smooth fitted spectrum (the mode is away from the modelled ones),
+    so its height ``a_k`` is relative to it. None for another mechanism or with fewer than
+    two windows."""
+    from scipy import optimize
+
+    if hyp.mechanism != "missing_mode" or "frequency_hz" not in hyp.parameters:
+        return None
+    ws = [w.fit for w in ev.windows if w.fit.ratio is not None]
+    if len(ws) < 2:
+        return None
+    f = ws[0].f_hz
+    ws = [w for w in ws if w.f_hz.shape == f.shape and np.allclose(w.f_hz, f)]
+    R = np.array([w.ratio for w in ws])  # windows x bins x outputs
+    K = np.array([float(w.n_segments) for w in ws])[:, None, None]
+    fit_w = np.arange(len(ws)) % 2 == 0
+    f0 = float(hyp.parameters["frequency_hz"])
+    n_out = R.shape[2]
+    df = float(f[1] - f[0])
+
+    def expect(theta):
+        lf, lz = theta[:2]
+        a = np.exp(theta[2:])
+        return 1.0 + _resonance(f, math.exp(lf), math.exp(lz))[:, None] * a[None, :]
+
+    def nll(theta, sel):
+        e = expect(theta)[None]
+        return float(np.sum(K[sel] * (np.log(e) + R[sel] / e)))
+
+    peak = np.max(R[fit_w][:, np.abs(f - f0) <= 1.5 * df + 1e-9], axis=(0, 1)) \
+        if np.any(np.abs(f - f0) <= 1.5 * df + 1e-9) else np.ones(n_out)
+    a0 = np.log(np.maximum(peak - 1.0, 1e-3) * (2 * 0.03) ** 2)
+    bounds = [(math.log(max(f0 - 3 * df, f[0])), math.log(min(f0 + 3 * df, f[-1]))),
+              (math.log(0.002), math.log(0.3))] + [(math.log(1e-8), math.log(1e3))] * n_out
+    best = None
+    for z0 in (0.005, 0.03):
+        th0 = np.concatenate([[math.log(f0), math.log(z0)], a0 + 2 * math.log(z0 / 0.03)])
+        th0 = np.clip(th0, [b[0] for b in bounds], [b[1] for b in bounds])
+        res = optimize.minimize(nll, th0, args=(fit_w,), method="L-BFGS-B", bounds=bounds)
+        if best is None or res.fun < best.fun:
+            best = res
+    th = best.x
+    # the frequency's profile: the rest refitted at each frequency on a grid of a tenth of
+    # a bin about the fit
+    f_fit = math.exp(best.x[0])
+    grid = np.clip(f_fit + df * np.linspace(-1.5, 1.5, 31), math.exp(bounds[0][0]),
+                   math.exp(bounds[0][1]))
+    prof = []
+    for fg in grid:
+        b2 = [(math.log(fg), math.log(fg))] + bounds[1:]
+        t0 = th.copy()
+        t0[0] = math.log(fg)
+        prof.append(optimize.minimize(nll, t0, args=(fit_w,), method="L-BFGS-B",
+                                      bounds=b2).fun)
+    prof = np.array(prof)
+    # The Whittle likelihood takes the bins as independent Gamma variates; the residual
+    # spectrum holds more than the mode (the deviance per bin left on the fitting windows
+    # is well above its 1), so the profile's rise is scaled by that dispersion (a
+    # quasi-likelihood interval, McCullagh & Nelder 1989, section 9.2).
+    e_fit = expect(th)[None]
+    disp = max(float(np.mean(_mode_deviance(R[fit_w], K[fit_w], e_fit))), 1.0)
+    ok = prof <= prof.min() + 1.92 * disp
+    f_e = math.exp(th[0])
+    interval = (float(min(grid[ok].min(), f_e)), float(max(grid[ok].max(), f_e)))
+    test = ~fit_w
+    e1 = expect(th)[None]
+    before = float(np.mean(_mode_deviance(R[test], K[test], np.ones_like(e1))))
+    after = float(np.mean(_mode_deviance(R[test], K[test], e1)))
+    nll0 = float(np.sum(K[fit_w] * R[fit_w]))  # e = 1
+    # (the likelihood ratio over the same dispersion: a quasi-AIC)
+    aic = 2.0 * (nll0 - best.fun) / disp - 2.0 * (2 + n_out)
+    return MechanismFit("missing_mode", {"frequency_hz": f_e,
+                                         "damping_ratio": math.exp(th[1])},
+                        {"frequency_hz": interval}, before, after,
+                        "held-out Whittle deviance per bin of the residual spectrum", "",
+                        float(aic))
