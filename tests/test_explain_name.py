@@ -217,6 +217,11 @@ def test_a_command_path_delay_is_named_and_read(control):
     r = explain(model, out, sim.registry)
     assert r.naming.top == "command_delay", r.summary()
     assert r.naming.hypotheses[0].parameters["delay_s"] == pytest.approx(0.003, abs=0.001)
+    # fitted held out on alternate groups of the transfer's bins
+    (fit,) = r.fits
+    lo, hi = fit.intervals["delay_s"]
+    assert lo < 0.003 < hi and hi - lo < 0.002
+    assert fit.improvement > 0.5 and fit.delta_aic > 10
     # and the flight as recorded shows none
     delay = control[3].evidence.finding("command_transfer", "delay")
     assert abs(delay.value) < 0.0005 and not delay.significant

@@ -17,7 +17,7 @@ from ..blocks import Block
 from ..channels import ChannelRegistry
 from ..errors import ConfigError, ValidationError
 from ._drive import check_stable, drive_from_blocks
-from ._fit import MechanismFit, fit_friction, fit_missing_mode, fit_static
+from ._fit import MechanismFit, fit_delay, fit_friction, fit_missing_mode, fit_static
 from ._locate import Evidence, LocateConfig, locate
 from ._model import LinearModel
 from ._name import NameConfig, Naming, name_mechanisms
@@ -180,7 +180,8 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     lead = naming.hypotheses[:2 if naming.verdict == "ambiguous" else 1] \
         if naming.verdict != "none" else ()
     fits = tuple(f for f in (fit_static(ev, h) or fit_friction(ev, h)
-                             or fit_missing_mode(ev, h) for h in lead) if f is not None)
+                             or fit_missing_mode(ev, h) or fit_delay(ev, h) for h in lead)
+                 if f is not None)
     return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
                        drive.left_out_ns, ev, naming, time.perf_counter() - t0, fits)
 

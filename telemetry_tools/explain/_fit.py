@@ -7,9 +7,9 @@ gap's half-width and centre, a tanh's width) by profile likelihood on a grid, wi
 intervals where the profile rises by 1.92 (a chi-square of one degree of freedom over
 two). The averages are split in alternate 2 s blocks: the law is fitted on one set and
 the misfit (rms of the measured moment less the law's) measured on the other, before
-(the analyst's ``K d``) and after. A command-path delay is fitted from the transfer and
-shown on the excited stretch's second half: the outputs' rms error of the linear model
-driven by the measured inputs, without and with the delay.
+(the analyst's ``K d``) and after. A command-path delay is fitted to the command
+transfer's phase on alternate groups of frequency bins and shown on the others
+(:func:`fit_delay`).
 
 A friction's fit is its reading against the rate's sign (``_friction``), held out on the
 same blocks (:func:`fit_friction`). A missing mode is fitted to the windows' residual
@@ -33,7 +33,7 @@ from ._model import JointLaw, LinearModel
 from ._name import Hypothesis
 
 __all__ = ["MechanismFit", "static_law", "fit_static", "fit_friction", "fit_missing_mode",
-           "held_out_split",
+           "fit_delay", "held_out_split",
            "flight_fitted_model"]
 
 STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
@@ -394,3 +394,39 @@ def fit_missing_mode(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
                         {"frequency_hz": interval}, before, after,
                         "held-out Whittle deviance per bin of the residual spectrum", "",
                         float(aic))
+
+
+def fit_delay(ev: Evidence, hyp: Hypothesis, group_bins: int = 3) -> MechanismFit | None:
+    """A named command-path delay fitted held out on the command transfer's coherent bins:
+    the phase's slope -2 pi f tau fitted on alternate groups of ``group_bins`` frequency
+    bins and the weighted rms phase residual measured on the others, before (tau 0) and
+    after; a 95 % interval of 1.96 standard errors (the bins of one frequency across the
+    outputs counted once); ΔAIC on the fitting groups. None for another mechanism or
+    without the transfer's bins."""
+    tr = ev.transfer
+    if hyp.mechanism != "command_delay" or tr is None or tr.f_hz.size < 8:
+        return None
+    g = (np.floor(tr.f_hz / (group_bins * tr.df_hz)).astype(np.int64) % 2) == 0
+    if g.sum() < 4 or (~g).sum() < 4:
+        return None
+    X, ph, w = -2 * np.pi * tr.f_hz, tr.phase_rad, tr.weight
+    tau = float(np.sum(w[g] * X[g] * ph[g]) / np.sum(w[g] * X[g] ** 2))
+
+    def wrms(res, sel):
+        return math.sqrt(float(np.sum(w[sel] * res[sel] ** 2) / np.sum(w[sel])))
+
+    before, after = wrms(ph, ~g), wrms(ph - X * tau, ~g)
+    res_f = ph - X * tau
+    s2 = float(np.sum(w[g] * res_f[g] ** 2) / np.sum(w[g])) * tr.n_outputs
+    se = math.sqrt(s2 / float(np.sum(X[g] ** 2 * w[g] / np.mean(w[g]))) + 1e-12)
+    # the weighted sums as a Gaussian likelihood with the residual's own scale, the bins
+    # counted at one per frequency
+    n = g.sum() / tr.n_outputs
+    rss0 = float(np.sum(w[g] * ph[g] ** 2))
+    rss1 = float(np.sum(w[g] * res_f[g] ** 2))
+    aic = float(n * math.log(rss0 / rss1) - 2) if rss1 > 0 else float("nan")
+    return MechanismFit("command_delay", {"delay_s": tau}, {"delay_s": (tau - 1.96 * se,
+                                                                      tau + 1.96 * se)},
+                        before, after,
+                        "held-out weighted rms phase of the command transfer over the model's",
+                        "rad", aic)

@@ -137,6 +137,20 @@ class WindowEvidence:
 
 
 @dataclass(frozen=True, eq=False)
+class CommandTransfer:
+    """The coherent bins of the command-to-output transfer over the model's: frequency,
+    unwrapped phase of the ratio (rad) and weight (the coherence's information), over all
+    excited stretches and the outputs that measure the joint (``n_outputs`` of them, so a
+    frequency's bins are not independent); the bins' width ``df_hz``."""
+
+    f_hz: np.ndarray
+    phase_rad: np.ndarray
+    weight: np.ndarray
+    n_outputs: int
+    df_hz: float
+
+
+@dataclass(frozen=True, eq=False)
 class Evidence:
     """What :func:`locate` found: the static line (None when no output measures the
     joint's displacement and moment), the windows, the findings, the residual spectrum
@@ -156,6 +170,7 @@ class Evidence:
     gauge_line: LoadLine | None = None  # measured moment against the predicted static one
     displacement_line: LoadLine | None = None  # K x measured displacement against it
     friction: SlidingFriction | None = None  # the gauge's residual against the rate's sign
+    transfer: CommandTransfer | None = None  # the coherent bins of the command transfer
 
     def finding(self, source: str, quantity: str) -> Finding | None:
         return next((f for f in self.findings if f.source == source
@@ -420,12 +435,14 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
                          "noise (an excitation supplies them): the friction level is read "
                          "from the equivalent damping, a lower bound")
     transfer_fit = _command_transfer(model, drive, j, quiet, rate, cfg, band)
+    transfer_bins = None
     if transfer_fit is not None:
         findings += transfer_fit[0]
         notes += transfer_fit[1]
+        transfer_bins = transfer_fit[2] if len(transfer_fit) > 2 else None
     return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
                     tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
-                    gauge_line, disp_line, friction)
+                    gauge_line, disp_line, friction, transfer_bins)
 
 
 def _finding(source, quantity, where, value, nominal, se, unit, cfg, text) -> Finding:
@@ -624,7 +641,8 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
     f_fit = _finding("command_transfer", "delay_r2", "phase residual", max(r2, 0.0), 0.0,
                      float("inf"), "share", cfg, "the share of the phase residual a delay "
                      "explains")
-    return [f_delay, f_gain, f_fit], []
+    return [f_delay, f_gain, f_fit], [], CommandTransfer(fr, ph, w, len(outs),
+                                                        rate / nper)
 
 
 def _residual(windows: list[WindowEvidence]) -> tuple[np.ndarray, np.ndarray]:
