@@ -267,7 +267,8 @@ def run_case(case: Case, tmp: Path) -> dict:
             "truth_parameters": dict(case.truth), "time_s": wall, "reference_s": ref,
             "duration_s": (r.t_range_ns[1] - r.t_range_ns[0]) / 1e9,
             "truth_max_oscillation_deg": amp, "flagged": _flagged(rec),
-            "closure": closure}
+            "closure": closure,
+            "fits": [f.to_dict() for f in r.fits]}
 
 
 def _param_errors(rows: list[dict]) -> dict:
@@ -354,6 +355,27 @@ def report(rows: list[dict], family: str) -> None:
                   f"{100 * c.min():.0f} % over {c.size}; >= 70 % in {int(np.sum(c >= 0.7))}"
                   + (f"; undefined in {undefined} (the truth no better than the analyst's "
                      "model held out)" if undefined else ""))
+    # every fit of the mechanism named rightly: its held-out improvement, and whether its
+    # 95 % interval holds the truth
+    held, cover = defaultdict(list), defaultdict(lambda: [0, 0])
+    truth_key = {"half_width_deg": "half_width_deg", "coulomb_moment": "coulomb_moment",
+                 "bias": "bias", "frequency_hz": "frequency_hz", "delay_s": "delay_s"}
+    for r in rows:
+        for f in r.get("fits", []):
+            if f["mechanism"] != r["truth"]:
+                continue
+            if f["improvement"] is not None and np.isfinite(f["improvement"]):
+                held[f["mechanism"]].append(f["improvement"])
+            for k, (lo, hi) in f["intervals"].items():
+                t = r["truth_parameters"].get(truth_key.get(k, ""))
+                if t is not None:
+                    cover[k][0] += int(lo <= t <= hi)
+                    cover[k][1] += 1
+    for mech, v in sorted(held.items()):
+        print(f"held-out improvement of the {mech} fit ({len(v)}): median "
+              f"{100 * np.median(v):.0f} %, min {100 * np.min(v):.0f} %")
+    for k, (hit, n) in sorted(cover.items()):
+        print(f"95 % interval of {k} holds the truth: {hit}/{n}")
     flagged = sum(r["flagged"] > 0 for r in rows)
     print(f"flagged by the detectors (LCO or damping drop): {flagged} of {len(rows)}; truth's "
           f"largest surface oscillation {max(r['truth_max_oscillation_deg'] for r in rows):.3f} "
