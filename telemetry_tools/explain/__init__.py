@@ -17,7 +17,8 @@ and no UI.
 from ._drive import BindingReport, ModelDrive, check_binding, check_stable, drive_from_blocks
 from ._explain import ExplainConfig, Explanation, explain
 from ._fit import flight_fitted_model
-from ._locate import Evidence, Finding, LocateConfig, WindowEvidence, locate
+from ._friction import SlidingFriction, sliding_friction
+from ._locate import CommandTransfer, Evidence, Finding, LocateConfig, WindowEvidence, locate
 from ._name import MECHANISMS, Hypothesis, NameConfig, Naming, name_mechanisms
 from ._spectra import input_psd, output_psd
 from ._linsim import LinearResponse, foh, simulate_linear, steady_state, zoh
@@ -87,6 +88,9 @@ __all__ = [
     "ResponseEvidence",
     "augmented_model",
     "flight_fitted_model",
+    "SlidingFriction",
+    "sliding_friction",
+    "CommandTransfer",
     "explain_response",
     "fly_model",
 ]

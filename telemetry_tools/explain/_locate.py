@@ -31,7 +31,7 @@ from ._friction import SlidingFriction, rate_noise_rms, sliding_friction
 from ._restoring import LoadLine, RestoringLine, load_line, restoring_line
 from ._whittle import WindowFit, fit_window, joint_matrices, joint_mode, transfer
 
-__all__ = ["LocateConfig", "Finding", "WindowEvidence", "Evidence", "locate",
+__all__ = ["LocateConfig", "Finding", "WindowEvidence", "CommandTransfer", "Evidence", "locate",
            "joint_measurements"]
 
 
@@ -432,14 +432,14 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
         friction = sliding_friction(d, surface, m, j.stiffness, rate, band)
         if friction is None:
             notes.append("too few samples move the joint faster than its position sensor's "
-                         "noise (an excitation supplies them): the friction level is read "
-                         "from the equivalent damping, a lower bound")
+                         "noise (an excitation supplies them): a friction's level could only "
+                         "be read from the equivalent damping, a lower bound")
     transfer_fit = _command_transfer(model, drive, j, quiet, rate, cfg, band)
     transfer_bins = None
     if transfer_fit is not None:
         findings += transfer_fit[0]
         notes += transfer_fit[1]
-        transfer_bins = transfer_fit[2] if len(transfer_fit) > 2 else None
+        transfer_bins = transfer_fit[2]
     return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
                     tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
                     gauge_line, disp_line, friction, transfer_bins)
@@ -578,8 +578,8 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
     measure the joint. A command-path delay tau is a phase -2 pi f tau, linear in
     frequency and through the origin; it is fitted over the frequencies where the
     command and the output are coherent (>= 0.9), each weighted by its coherence's
-    information gamma^2 / (1 - gamma^2). Returns (findings, notes) or None with no
-    excited stretch."""
+    information gamma^2 / (1 - gamma^2). Returns (findings, notes, the coherent bins as a
+    :class:`CommandTransfer` or None), or None without a command input."""
     from scipy import signal
 
     cmd = _command_inputs(model, j)
@@ -590,7 +590,7 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
     edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(np.int8), [0]])))
     stretches = [(a, b) for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2 * rate]
     if not stretches:
-        return [], ["no excited stretch of 2 s or more: no command transfer"]
+        return [], ["no excited stretch of 2 s or more: no command transfer"], None
     outs = [o for o in range(len(model.outputs))
             if j.output_feedback[o] != 0 or np.any(model.C.const[o] * j.displacement)]
     nper = int(round(cfg.segment_s * rate))
@@ -618,7 +618,8 @@ def _command_transfer(model: LinearModel, drive: ModelDrive, j: Joint, quiet: np
             freqs.append(f[ok])
             gains.append(np.abs(R))
     if not phases:
-        return [], ["the command and the outputs are nowhere coherent: no command transfer"]
+        return [], ["the command and the outputs are nowhere coherent: no command transfer"], \
+            None
     ph, w, fr = (np.concatenate(x) for x in (phases, weights, freqs))
     X = -2 * np.pi * fr
     tau = float(np.sum(w * X * ph) / np.sum(w * X * X))
