@@ -258,8 +258,11 @@ def report_html(r: Explanation, recording: str = "") -> str:
                      f"<td>{_esc(f.where)}</td><td>{f.value:.4g} {_esc(f.unit)}</td>"
                      f"<td>{f.nominal:.4g}</td><td>{f.se:.3g}</td><td>{f.z:+.1f}</td></tr>")
     parts.append("</table>")
-    figs = [f for f in (restoring_line_figure(r), windows_figure(r), modes_figure(r),
-                        friction_figure(r), residual_figure(r)) if f is not None] if r.response is None else response_figures(r)
+    if r.response is None:
+        figs = [f for f in (restoring_line_figure(r), windows_figure(r), modes_figure(r),
+                            friction_figure(r), residual_figure(r)) if f is not None]
+    else:
+        figs = response_figures(r)
     for i, fig in enumerate(figs):
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
     parts.append("<h2>How much better</h2>")

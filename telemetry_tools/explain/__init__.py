@@ -5,9 +5,9 @@ recording, locates where they differ (:func:`locate`: the joint's static restori
 line, windowed spectral fits of its stiffness and damping by load, the residual
 spectrum) and names the mechanism (:func:`name_mechanisms`); a model without process
 noise is compared sample by sample instead and each joint law fitted by output error
-(:func:`explain_response`), the fitted law written into the model (:func:`augmented_model`;
-on the flight path :func:`flight_fitted_model`) and flown (:func:`fly_model`). It holds the analyst's linear
-model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
+(:func:`explain_response`), the fitted law written into the model
+(:func:`augmented_model`; on the flight path :func:`flight_fitted_model`) and flown
+(:func:`fly_model`). It holds the analyst's linear model as data (``docs/model_format.md``: a continuous-time state space scheduled on the
 flight condition, inputs and outputs bound to recorded channels, process and measurement
 noise, named joints where a freeplay or a friction would sit) and flies it on a sampled
 grid, bound to a recording's channels by name or by role. It knows no recording format
