@@ -55,6 +55,7 @@ from simulator.scenario import load_scenario  # noqa: E402
 from telemetry_tools.blocks import Block  # noqa: E402
 from telemetry_tools.events import EventKind  # noqa: E402
 from telemetry_tools.explain import explain, load_model, save_model  # noqa: E402
+from telemetry_tools.explain._fit import STATIC  # noqa: E402
 from telemetry_tools.mcap_io import write_recording  # noqa: E402
 from telemetry_tools.pipeline import Pipeline  # noqa: E402
 from telemetry_tools.sources import RecordingSource  # noqa: E402
@@ -239,7 +240,7 @@ def run_case(case: Case, tmp: Path) -> dict:
     closure = {}
     law = case.truth.pop("law", None)
     if r.fits and law is not None and r.evidence.line is not None and \
-            r.fits[0].mechanism == case.mechanism != "friction":
+            r.fits[0].mechanism == case.mechanism and case.mechanism in STATIC:
         from telemetry_tools.explain._fit import held_out_split, static_law
 
         f0, line = r.fits[0], r.evidence.line
