@@ -400,8 +400,9 @@ def fit_delay(ev: Evidence, hyp: Hypothesis, group_bins: int = 3) -> MechanismFi
     """A named command-path delay fitted held out on the command transfer's coherent bins:
     the phase's slope -2 pi f tau fitted on alternate groups of ``group_bins`` frequency
     bins and the weighted rms phase residual measured on the others, before (tau 0) and
-    after; a 95 % interval of 1.96 standard errors (the bins of one frequency across the
-    outputs counted once); ΔAIC on the fitting groups. None for another mechanism or
+    after; a 95 % interval of 1.96 standard errors (a delete-one-group jackknife over the
+    fitting groups); ΔAIC on the fitting groups (a frequency's bins across the outputs
+    counted once). None for another mechanism or
     without the transfer's bins."""
     tr = ev.transfer
     if hyp.mechanism != "command_delay" or tr is None or tr.f_hz.size < 8:
@@ -417,8 +418,19 @@ def fit_delay(ev: Evidence, hyp: Hypothesis, group_bins: int = 3) -> MechanismFi
 
     before, after = wrms(ph, ~g), wrms(ph - X * tau, ~g)
     res_f = ph - X * tau
-    s2 = float(np.sum(w[g] * res_f[g] ** 2) / np.sum(w[g])) * tr.n_outputs
-    se = math.sqrt(s2 / float(np.sum(X[g] ** 2 * w[g] / np.mean(w[g]))) + 1e-12)
+    # the error by a delete-one-group jackknife over the fitting groups: neighbouring bins
+    # of a Hann segment are correlated, and the phase holds model error besides noise
+    # (the weights' own scatter would make the interval too narrow)
+    gid = np.floor(tr.f_hz / (group_bins * tr.df_hz)).astype(np.int64)
+    groups = np.unique(gid[g])
+    if groups.size >= 3:
+        taus = np.array([np.sum((w * X * ph)[g & (gid != k)])
+                         / np.sum((w * X * X)[g & (gid != k)]) for k in groups])
+        se = math.sqrt((groups.size - 1) / groups.size
+                       * float(np.sum((taus - taus.mean()) ** 2)))
+    else:
+        s2 = float(np.sum(w[g] * res_f[g] ** 2) / np.sum(w[g])) * tr.n_outputs
+        se = math.sqrt(s2 / float(np.sum(X[g] ** 2 * w[g] / np.mean(w[g]))) + 1e-12)
     # the weighted sums as a Gaussian likelihood with the residual's own scale, the bins
     # counted at one per frequency
     n = g.sum() / tr.n_outputs
