@@ -165,8 +165,16 @@ def residual_figure(r: Explanation):
     for f in ev.model_modes_hz:
         fig.add_vline(x=f, line_dash="dot", line_color="#888")
     fig.add_hline(y=1.0, line_color="#444")
+    lo, hi = ev.residual_band
+    white = ", ".join(f"{n} {100 * w:.0f} %" for n, w in zip(ev.residual_outputs,
+                                                             ev.residual_whiteness))
+    if math.isfinite(lo):
+        for y in (lo, hi):
+            fig.add_hline(y=y, line_dash="dash", line_color="#aaa")
     fig.update_layout(title="residual spectrum: measured / fitted (1 where the model is "
-                            "right; dotted: the model's modes)",
+                            "right; dashed: its 95 % band; dotted: the model's modes)"
+                            + (f"<br><sup>bins inside the band: {white}</sup>" if white
+                               else ""),
                       xaxis_title="frequency (Hz)", yaxis_title="ratio", height=380)
     return fig
 

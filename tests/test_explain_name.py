@@ -65,6 +65,13 @@ def test_a_flight_as_modelled_has_no_missing_physics(control):
     assert r.left_out_ns and r.t_range_ns[0] == sim.t_flight0_ns
     doc = json.loads(json.dumps(r.to_dict(), allow_nan=False))  # strict JSON
     assert doc["verdict"] == "none" and doc["windows"]
+    # the model right: the residual spectrum stays in its 95 % Gamma band at about 95 % of
+    # the bins on every output (the spectral form of a white residual)
+    white = doc["residual_whiteness"]
+    assert len(white) == len(model.outputs)
+    assert all(0.85 <= w <= 1.0 for w in white.values()), white
+    lo, hi = doc["residual_band"]
+    assert 0.6 < lo < 1 < hi < 1.4
 
 
 def test_a_concealed_freeplay_is_named_and_its_half_width_read(control, tmp_path):

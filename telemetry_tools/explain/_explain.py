@@ -108,6 +108,9 @@ class Explanation:
             "fits": [f.to_dict() for f in self.fits],
             "response": None if self.response is None else self.response.to_dict(),
             "model_modes_hz": list(ev.model_modes_hz),
+            "residual_band": list(ev.residual_band) if self.response is None else None,
+            "residual_whiteness": dict(zip(ev.residual_outputs, ev.residual_whiteness))
+            if self.response is None else None,
             "notes": list(ev.notes),
             "elapsed_s": self.elapsed_s,
         }

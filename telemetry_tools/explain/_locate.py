@@ -176,6 +176,33 @@ class Evidence:
         return next((f for f in self.findings if f.source == source
                      and f.quantity == quantity), None)
 
+    @property
+    def residual_band(self) -> tuple[float, float]:
+        """The 95 % band of the residual spectrum where the model is right: the windows'
+        mean of Welch ratios is a Gamma variate of shape about 0.95 x the segments
+        averaged (Hann segments overlapping by half carry 1.9 degrees of freedom each, not
+        2), mean 1; (nan, nan) without windows."""
+        from scipy import stats
+
+        k = sum(w.fit.n_segments for w in self.windows if w.fit.ratio is not None)
+        if k <= 0:
+            return float("nan"), float("nan")
+        a = 0.95 * k
+        lo, hi = stats.gamma.ppf([0.025, 0.975], a, scale=1.0 / a)
+        return float(lo), float(hi)
+
+    @property
+    def residual_whiteness(self) -> tuple[float, ...]:
+        """Per fitted output, the share of the residual spectrum's bins inside
+        :attr:`residual_band` (about 0.95 where the model is right: the spectral form of
+        a white residual)."""
+        lo, hi = self.residual_band
+        if not self.residual_f_hz.size or not math.isfinite(lo):
+            return ()
+        r = self.residual_ratio
+        return tuple(float(np.mean((r[:, k] >= lo) & (r[:, k] <= hi)))
+                     for k in range(r.shape[1]))
+
 
 def joint_measurements(model: LinearModel, drive: ModelDrive, joint: Joint
                        ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
