@@ -118,9 +118,21 @@ def modes_figure(r: Explanation):
                                      legendgroup=load, showlegend=col == 1,
                                      marker={"color": c, "size": 8},
                                      error_y={"type": "data", "array": se}), row=1, col=col)
+    pred = sorted((x for x in r.predictions if math.isfinite(x.mode_hz)),
+                  key=lambda x: x.moment_mean)
+    if pred:
+        name = f"with the fitted {r.naming.top.replace('_', ' ')}"
+        for col, key in ((1, "mode_hz"), (2, "mode_damping")):
+            scale = 1.0 if key == "mode_hz" else 100.0
+            fig.add_trace(go.Scatter(x=[x.moment_mean for x in pred],
+                                     y=[scale * getattr(x, key) for x in pred],
+                                     mode="lines+markers", name=name, legendgroup="law",
+                                     showlegend=col == 1,
+                                     marker={"symbol": "x", "size": 9, "color": "#2ca02c"},
+                                     line={"color": "#2ca02c"}), row=1, col=col)
     fig.update_xaxes(title_text="window's mean joint moment")
-    fig.update_layout(title="the joint mode against load: the model and the flight",
-                      height=420)
+    fig.update_layout(title="the joint mode against load: the model, the flight"
+                            + (" and the fitted law" if pred else ""), height=420)
     return fig
 
 
@@ -287,6 +299,14 @@ def report_html(r: Explanation, recording: str = "") -> str:
             + f". {_esc(f.metric)} on held-out data: {f.misfit_before:.3g} with the analyst's "
             f"model, {f.misfit_after:.3g} {_esc(f.unit)} with the fitted law "
             f"({100 * f.improvement:.0f} % less); delta AIC {f.delta_aic:.1f}.</p>")
+    if r.predictions and math.isfinite(r.spectral_share):
+        parts.append(
+            f"<p>The fitted {_esc(r.naming.top.replace('_', ' '))}, linearised in each quiet "
+            "window at its slow displacements and vibration, recovers "
+            f"{100 * r.spectral_share:.0f} % of the spectral likelihood that a free joint "
+            "stiffness and damping gain over the analyst's joint in the windows where that "
+            "gain is significant (the law's parameters came from the static line or the "
+            "gauge, not from these spectra; the modes plot shows it window by window).</p>")
     for note in r.evidence.notes:
         parts.append(f"<p>note: {_esc(note)}</p>")
     style = ("body{font-family:sans-serif;max-width:1200px;margin:auto}"

@@ -88,6 +88,13 @@ def test_a_concealed_freeplay_is_named_and_its_half_width_read(control, tmp_path
     assert lo - 0.1 * 0.02 < 0.02 < hi + 0.1 * 0.02  # about the truth
     assert fit.parameters["half_width_deg"] == pytest.approx(0.02, rel=0.1)
     assert fit.improvement > 0.7 and fit.delta_aic > 10
+    # the gap, fitted on the static line, linearised per window: the joint softens where
+    # the surface crosses the band, as the spectral fit found there, and nowhere else
+    w_u, p_u = max(zip(r.evidence.windows, r.predictions),
+                   key=lambda x: x[0].fit.nll_nominal - x[0].fit.nll)
+    assert w_u.load == "unloaded" and p_u.psi < 0.9 and p_u.share_of_gain > 0.7
+    assert all(p.psi > 0.98 for w, p in zip(r.evidence.windows, r.predictions)
+               if w.load == "loaded")
     # written back into the analyst's model (the joint's law) and read again
     from telemetry_tools.explain import flight_fitted_model, load_model, save_model
 
@@ -140,6 +147,11 @@ def test_a_concealed_friction_is_named_and_its_level_read_from_the_gauge(tmp_pat
     assert r.naming.hypotheses[0].parameters["coulomb_moment"] == pytest.approx(
         1.0 * span, rel=0.2)
     assert abs(fr.level - span) < 0.2 * span and fr.z > 5
+    # the level, read from the gauge, linearised per window, explains the spectra: it
+    # recovers most of what a free joint damping gains there (an independent check)
+    assert r.spectral_share > 0.8
+    assert all(abs(p.eta - w.fit.eta) < 4 * w.fit.eta_se + 0.1
+               for w, p in zip(r.evidence.windows, r.predictions))
     # its fit: held out, the level removes misfit and earns its parameter
     (fit,) = r.fits
     assert fit.mechanism == "friction" and fit.improvement > 0.1 and fit.delta_aic > 10

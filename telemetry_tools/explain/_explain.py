@@ -17,7 +17,8 @@ from ..blocks import Block
 from ..channels import ChannelRegistry
 from ..errors import ConfigError, ValidationError
 from ._drive import check_stable, drive_from_blocks
-from ._fit import MechanismFit, fit_delay, fit_friction, fit_missing_mode, fit_static
+from ._fit import (MechanismFit, WindowPrediction, equivalent_joint, fit_delay, fit_friction,
+                   fit_missing_mode, fit_static)
 from ._locate import Evidence, LocateConfig, locate
 from ._model import LinearModel
 from ._name import NameConfig, Naming, name_mechanisms
@@ -62,6 +63,22 @@ class Explanation:
     elapsed_s: float
     fits: tuple[MechanismFit, ...] = ()
     response: ResponseEvidence | None = None  # the response path's (a model without noise)
+    predictions: tuple[WindowPrediction, ...] = ()  # the fitted law's, per window
+
+    @property
+    def spectral_share(self) -> float:
+        """Of the spectral likelihood a free joint stiffness and damping gain over the
+        analyst's joint, summed over the windows where that gain is significant
+        (likelihood ratio >= 6), the share the fitted law's linearisation recovers (NaN
+        without predictions or such windows). The law's parameters come from the static
+        line or the gauge, not from these spectra: a check held out by source."""
+        law = free = 0.0
+        for w, p in zip(self.evidence.windows, self.predictions):
+            g = w.fit.nll_nominal - w.fit.nll
+            if 2 * g >= 6 and math.isfinite(p.nll):
+                free += g
+                law += w.fit.nll_nominal - p.nll
+        return law / free if free > 0 else float("nan")
 
     def to_dict(self) -> dict:
         """JSON-ready (strict JSON: a value that is not finite is null)."""
@@ -106,6 +123,12 @@ class Explanation:
                     "level", "level_se", "rate", "residual_joint", "residual_surface",
                     "n_common", "n_samples", "threshold_rate", "damping")},
             "fits": [f.to_dict() for f in self.fits],
+            "spectral_share": self.spectral_share,
+            "predictions": [{"t_start_ns": x.t_start_ns, "moment_mean": x.moment_mean,
+                             "stiffness_ratio": x.psi, "loss_factor": x.eta,
+                             "mode_hz": x.mode_hz, "mode_damping": x.mode_damping,
+                             "nll": x.nll, "share_of_gain": x.share_of_gain}
+                            for x in self.predictions],
             "response": None if self.response is None else self.response.to_dict(),
             "model_modes_hz": list(ev.model_modes_hz),
             "residual_band": list(ev.residual_band) if self.response is None else None,
@@ -185,8 +208,52 @@ def explain(model: LinearModel, blocks: Iterable[Block], registry: ChannelRegist
     fits = tuple(f for f in (fit_static(ev, h) or fit_friction(ev, h)
                              or fit_missing_mode(ev, h) or fit_delay(ev, h) for h in lead)
                  if f is not None)
+    predictions = _predictions(model, drive, ev, naming, fits)
     return Explanation(model.name, dict(drive.bound), (int(drive.t_ns[0]), int(drive.t_ns[-1])),
-                       drive.left_out_ns, ev, naming, time.perf_counter() - t0, fits)
+                       drive.left_out_ns, ev, naming, time.perf_counter() - t0, fits,
+                       predictions=predictions)
+
+
+def _predictions(model: LinearModel, drive, ev: Evidence, naming: Naming,
+                 fits: tuple[MechanismFit, ...]) -> tuple[WindowPrediction, ...]:
+    """The leading joint law's statistical linearisation in every window, the joint mode it
+    gives, and the window's spectral likelihood with the joint held there: what the law,
+    fitted on the static line or the gauge, says the spectral fits should have found (an
+    independent check: the windows' spectra did not fit its parameters)."""
+    from ._whittle import fit_window, joint_mode, joint_mode_hz
+
+    if naming.verdict == "none" or not naming.hypotheses:
+        return ()
+    top = naming.hypotheses[0]
+    if not (top.mechanism in ("freeplay", "freeplay_with_friction", "friction")
+            or top.mechanism.startswith("cubic")):
+        return ()
+    fit = next((f for f in fits if f.mechanism == top.mechanism), None)
+    params = {**top.parameters, **(fit.parameters if fit else {})}
+    j = model.joint(ev.joint)
+    rate = 1e9 / float(np.mean(np.diff(drive.t_ns)))
+    rates = [w.rate_amplitude for w in ev.windows if w.rate_amplitude > 0]
+    v_s = 0.1 * (ev.friction.threshold_rate if ev.friction is not None else
+                 (float(np.median(rates)) if rates else float("nan")))
+    out = []
+    for w in ev.windows:
+        w_j = 2 * math.pi * joint_mode_hz(model, w.schedule, j)
+        psi, eta = equivalent_joint(top.mechanism, params, np.asarray(w.displacement_slow),
+                                    w.amplitude_true, w.rate_amplitude, w_j, j.stiffness, v_s)
+        f_m, z_m = joint_mode(model, w.schedule, j, psi, eta)
+        nll = share = float("nan")
+        if math.isfinite(psi) and math.isfinite(eta) and ev.segment_samples:
+            a = int(np.searchsorted(drive.t_ns, w.t_start_ns))
+            b = int(np.searchsorted(drive.t_ns, w.t_end_ns)) + 1
+            held = fit_window(model, w.schedule, drive.measured[a:b], rate, j.name,
+                              ev.band_hz, list(range(len(model.outputs))),
+                              nperseg=ev.segment_samples, at=(psi, eta))
+            nll = held.nll
+            gain = w.fit.nll_nominal - w.fit.nll
+            share = (w.fit.nll_nominal - nll) / gain if gain > 0 else float("nan")
+        out.append(WindowPrediction(w.t_start_ns, w.moment_mean, psi, eta, f_m, z_m, nll,
+                                    share))
+    return tuple(out)
 
 
 def _explain_response(model, drive, cfg: ExplainConfig, t0: float, progress) -> Explanation:

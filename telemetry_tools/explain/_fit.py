@@ -33,7 +33,7 @@ from ._model import JointLaw, LinearModel
 from ._name import Hypothesis
 
 __all__ = ["MechanismFit", "static_law", "fit_static", "fit_friction", "fit_missing_mode",
-           "fit_delay", "held_out_split",
+           "fit_delay", "held_out_split", "WindowPrediction", "equivalent_joint",
            "flight_fitted_model"]
 
 STATIC = ("freeplay", "freeplay_with_friction", "gauge_bias", "gauge_nonlinearity",
@@ -442,3 +442,65 @@ def fit_delay(ev: Evidence, hyp: Hypothesis, group_bins: int = 3) -> MechanismFi
                         before, after,
                         "held-out weighted rms phase of the command transfer over the model's",
                         "rad", aic)
+
+
+@dataclass(frozen=True)
+class WindowPrediction:
+    """What a fitted law predicts for one quiet window, in the spectral fit's terms: the
+    joint's equivalent stiffness over nominal ``psi`` and added loss factor ``eta`` (its
+    statistical linearisation at the window's slow displacements and vibration), the
+    joint mode's frequency (Hz) and damping ratio they give, and the window's spectral
+    likelihood with the joint held there: ``share_of_gain`` is (nominal - this) / (nominal
+    - free), 1 where the law explains all that a free joint stiffness and damping would,
+    0 where it explains nothing, negative where it is worse than the analyst's joint."""
+
+    t_start_ns: int
+    moment_mean: float
+    psi: float
+    eta: float
+    mode_hz: float
+    mode_damping: float
+    # the window's spectral likelihood (negative log) with the joint held there, and the
+    # share of the free joint's gain over the nominal one that this recovers
+    nll: float = float("nan")
+    share_of_gain: float = float("nan")
+
+
+_GH_X, _GH_W = np.polynomial.hermite.hermgauss(48)
+
+
+def equivalent_joint(mechanism: str, parameters: Mapping[str, float], d_slow: np.ndarray,
+                     sigma_d: float, sigma_v: float, omega_j: float, stiffness: float,
+                     v_s: float) -> tuple[float, float]:
+    """The statistical linearisation of a joint law under a Gaussian vibration (Roberts &
+    Spanos 1990, ch. 5; Caughey 1963): ``psi`` = E[f'(d)] / K over the vibration (rms
+    ``sigma_d``) about each slow displacement of ``d_slow`` (rad), averaged over them,
+    and ``eta`` = E[g'(v)] omega_j / K for a friction g(v) = F tanh(v / v_s) under a rate
+    of rms ``sigma_v``. A freeplay of half-width delta about its centre c: psi = 1 -
+    P(|d - c| < delta); a cubic k3 = r K: psi = 1 + 3 r (sigma^2 + mu^2); friction adds
+    eta. Parameters in the naming's units (angles in deg, moments in the joint's). A
+    mechanism with no joint law gives (1, 0)."""
+    from scipy.special import erf
+
+    mu = np.asarray(d_slow, float)
+    if mu.size == 0 or not (sigma_d > 0):
+        return float("nan"), float("nan")
+    p = parameters
+    psi, eta = 1.0, 0.0
+    if mechanism in ("freeplay", "freeplay_with_friction") and "half_width_deg" in p:
+        delta = math.radians(p["half_width_deg"])
+        x = mu - math.radians(p.get("centre_deg", 0.0))
+        s = math.sqrt(2.0) * sigma_d
+        inside = 0.5 * (erf((delta - x) / s) + erf((delta + x) / s))
+        psi = float(np.mean(1.0 - inside))
+    elif mechanism.startswith("cubic") and "k_cubic_ratio" in p:
+        psi = float(np.mean(1.0 + 3.0 * p["k_cubic_ratio"] * (sigma_d**2 + mu**2)))
+    if mechanism in ("friction", "freeplay_with_friction") and "coulomb_moment" in p:
+        if sigma_v > 0 and v_s > 0:
+            v = math.sqrt(2.0) * sigma_v * _GH_X
+            slope = p["coulomb_moment"] / v_s / np.cosh(v / v_s) ** 2
+            c_eq = float(np.sum(_GH_W * slope) / math.sqrt(math.pi))
+            eta = c_eq * omega_j / stiffness
+        else:
+            eta = float("nan")
+    return psi, eta

@@ -93,11 +93,12 @@ def _rate(x: np.ndarray, sos: np.ndarray, rate_hz: float) -> np.ndarray:
 
 
 def rate_noise_rms(x: np.ndarray, rate_hz: float, band_hz: tuple[float, float],
-                   sos: np.ndarray) -> float:
+                   sos: np.ndarray, derivative: bool = True) -> float:
     """The rms that a white noise on ``x`` leaves in its rate band-passed by ``sos``
-    (zero-phase) and differentiated, the noise's level read from ``x``'s spectrum between
-    three times the band's top and 0.35 of the sample rate; NaN when that range is empty
-    (a recording too slow for its band to have a noise-only range above it)."""
+    (zero-phase) and differentiated (or, with ``derivative`` False, in ``x`` filtered by
+    ``sos``), the noise's level read from ``x``'s spectrum between three times the band's
+    top and 0.35 of the sample rate; NaN when that range is empty (a recording too slow
+    for its band to have a noise-only range above it)."""
     lo, hi = 3.0 * band_hz[1], 0.35 * rate_hz
     nper = int(min(x.size, 2 ** int(math.log2(max(rate_hz, 64.0)) + 2)))
     if not lo < hi or x.size < 64:
@@ -109,7 +110,8 @@ def rate_noise_rms(x: np.ndarray, rate_hz: float, band_hz: tuple[float, float],
     floor = float(np.median(P[sel]))
     _, h = signal.sosfreqz(sos, worN=f, fs=rate_hz)
     # sosfiltfilt applies |H|^2; np.gradient's response is sin(omega dt) / dt
-    g = np.abs(h) ** 4 * (rate_hz * np.sin(2 * np.pi * f / rate_hz)) ** 2
+    g = np.abs(h) ** 4 * ((rate_hz * np.sin(2 * np.pi * f / rate_hz)) ** 2 if derivative
+                          else 1.0)
     return math.sqrt(float(np.trapezoid(floor * g, f)))
 
 

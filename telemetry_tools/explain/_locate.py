@@ -134,6 +134,10 @@ class WindowEvidence:
     mode_hz_se: float = float("nan")
     mode_damping: float = float("nan")
     mode_damping_se: float = float("nan")
+    # the displacement's vibration rms less the position sensor's noise, and its slow
+    # averages over the window (rad): where a law's statistical linearisation is taken
+    amplitude_true: float = float("nan")
+    displacement_slow: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,6 +175,8 @@ class Evidence:
     displacement_line: LoadLine | None = None  # K x measured displacement against it
     friction: SlidingFriction | None = None  # the gauge's residual against the rate's sign
     transfer: CommandTransfer | None = None  # the coherent bins of the command transfer
+    band_hz: tuple[float, float] = (float("nan"), float("nan"))  # the spectral fits' band
+    segment_samples: int = 0  # their Welch segments' length
 
     def finding(self, source: str, quantity: str) -> Finding | None:
         return next((f for f in self.findings if f.source == source
@@ -417,6 +423,9 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     # each window's: in quiet flight it can be most of the measured rate)
     rate_noise = rate_noise_rms(d, rate, band, sos_bp) if d is not None else float("nan")
     rate_noise = rate_noise if math.isfinite(rate_noise) else 0.0
+    disp_noise = rate_noise_rms(d, rate, band, sos, derivative=False) if d is not None \
+        else float("nan")
+    disp_noise = disp_noise if math.isfinite(disp_noise) else 0.0
     for i, a in enumerate(starts):
         sl = slice(a, a + n_w)
         p = {k: float(np.mean(v[sl])) for k, v in drive.schedule.items()}
@@ -440,10 +449,16 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
             amp = float(np.std(hp))
             amp_rate = math.sqrt(max(float(np.var(np.gradient(bp) * rate)) - rate_noise**2,
                                      0.0))
+            amp_true = math.sqrt(max(amp * amp - disp_noise**2, 0.0))
+            n_a = max(int(round(cfg.average_s * rate)), 1)
+            d_slow = tuple(float(x) for x in
+                           d[sl][: n_w // n_a * n_a].reshape(-1, n_a).mean(axis=1))
         else:
-            amp = amp_rate = float("nan")
+            amp = amp_rate = amp_true = float("nan")
+            d_slow = ()
         windows.append(WindowEvidence(int(t[a]), int(t[a + n_w - 1]), mm, ls, load, amp, p,
-                                      fit, amp_rate, *_modes_of(model, p, j, fit)))
+                                      fit, amp_rate, *_modes_of(model, p, j, fit),
+                                      amp_true, d_slow))
         if progress is not None:
             progress(i + 1, len(starts))
 
@@ -469,7 +484,8 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
         transfer_bins = transfer_fit[2]
     return Evidence(model.name, j.name, line, tuple(windows), tuple(findings), f_res, ratio,
                     tuple(model.outputs[k].name for k in outs), modes, tuple(notes),
-                    gauge_line, disp_line, friction, transfer_bins)
+                    gauge_line, disp_line, friction, transfer_bins,
+                    (float(band[0]), float(band[1])), nperseg)
 
 
 def _finding(source, quantity, where, value, nominal, se, unit, cfg, text) -> Finding:

@@ -152,10 +152,12 @@ class WindowFit:
 def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: float,
                joint: str, band_hz: tuple[float, float], outputs: Sequence[int],
                *, nperseg: int, t_range_ns: tuple[int, int] = (0, 0),
-               fit_joint: bool = True) -> WindowFit:
+               fit_joint: bool = True, at: tuple[float, float] | None = None) -> WindowFit:
     """Fit one window ``y`` (samples x all the model's outputs, model units) at schedule
     ``p``: the joint's stiffness ratio and loss factor free, with the turbulence and
-    measurement-noise scales (see the module docstring).
+    measurement-noise scales (see the module docstring); with ``at = (psi, eta)`` the
+    joint is held there instead (a fitted law's linearisation) and only the scales are
+    refitted.
 
     The likelihood is that of each output's auto-spectrum, summed (a composite
     likelihood). The full cross-spectral one is nearly singular where one gust drives every
@@ -260,7 +262,18 @@ def fit_window(model: LinearModel, p: Mapping[str, float], y: np.ndarray, fs: fl
 
     nominal_fun, nominal_nuis = nuisance(response(0.0, 0.0))
     held["log_n"] = nominal_nuis[1:]
-    if fit_joint:
+    if at is not None:
+        # the joint held at (psi, eta) (a fitted law's linearisation): only the nuisance
+        # scales refitted, and nll is the likelihood there
+        lp_eta = np.array([math.log(max(float(at[0]), 1e-6)), float(at[1])])
+        R_at = response(*lp_eta)
+        if R_at is None:
+            return WindowFit(int(t_range_ns[0]), int(t_range_ns[1]), float(at[0]),
+                             float("inf"), float(at[1]), float("inf"), float("nan"), (),
+                             float("inf"), nominal_fun, nseg, int(f.size), f_j)
+        fun, nuis = nuisance(R_at)
+        se = np.array([np.inf, np.inf])
+    elif fit_joint:
         # A freeplay can take most of the stiffness: the profile is scanned along the
         # stiffness first, and walked from its best point by Nelder-Mead (the likelihood
         # is so sharply peaked that a quasi-Newton first step overshoots into instability)
