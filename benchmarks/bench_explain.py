@@ -269,7 +269,8 @@ def run_case(case: Case, tmp: Path) -> dict:
             "duration_s": (r.t_range_ns[1] - r.t_range_ns[0]) / 1e9,
             "truth_max_oscillation_deg": amp, "flagged": _flagged(rec),
             "closure": closure,
-            "fits": [f.to_dict() for f in r.fits]}
+            "fits": [f.to_dict() for f in r.fits],
+            "spectral_share": r.spectral_share}
 
 
 def _param_errors(rows: list[dict]) -> dict:
@@ -377,6 +378,16 @@ def report(rows: list[dict], family: str) -> None:
               f"{100 * np.median(v):.0f} %, min {100 * np.min(v):.0f} %")
     for k, (hit, n) in sorted(cover.items()):
         print(f"95 % interval of {k} holds the truth: {hit}/{n}")
+    # the fitted joint law linearised per window against the spectra (not fitted on them)
+    share = defaultdict(list)
+    for r in rows:
+        v = r.get("spectral_share")
+        if r["named"] == r["truth"] and v is not None and np.isfinite(v):
+            share[r["truth"]].append(v)
+    for mech, v in sorted(share.items()):
+        print(f"spectral share of the fitted {mech} (of a free joint's likelihood gain, "
+              f"{len(v)} flights): median {100 * np.median(v):.0f} %, min "
+              f"{100 * np.min(v):.0f} %")
     flagged = sum(r["flagged"] > 0 for r in rows)
     print(f"flagged by the detectors (LCO or damping drop): {flagged} of {len(rows)}; truth's "
           f"largest surface oscillation {max(r['truth_max_oscillation_deg'] for r in rows):.3f} "
