@@ -232,7 +232,8 @@ def fitted_scenario_document(doc: dict, mechanism: str, parameters: dict
 
     The analyst's model is the scenario's linear part (:func:`export_linear_model`: its
     elements off, its sensors without calibration errors), so every element is switched
-    off and the strain gauge's gain error, offset and near-zero nonlinearity are zeroed;
+    off, the strain gauge's gain error, offset and near-zero nonlinearity and the
+    accelerometers' gain errors and biases are zeroed;
     then the named mechanism is added, from ``parameters`` in the naming's units (angles in
     deg, moments in N·m over the whole span): a freeplay element at the hinge; a LuGre
     friction of Coulomb level ``coulomb_moment`` / span with no Stribeck excess (fs = fc;
@@ -256,6 +257,8 @@ def fitted_scenario_document(doc: dict, mechanism: str, parameters: dict
     elements = [dict(e, enabled=False) for e in out.get("elements", [])]
     gauge = out.setdefault("sensors", {}).setdefault("strain_gauge", {})
     gauge.update(gain_error=0.0, offset_nm=0.0, nonlinearity_nm=0.0)
+    for acc in out["sensors"].get("accelerometers", []):
+        acc.update(gain_error=0.0, bias_g=0.0)
     p = parameters
     added = []
     if mechanism in ("freeplay", "freeplay_with_friction"):

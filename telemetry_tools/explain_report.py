@@ -287,9 +287,10 @@ def report_html(r: Explanation, recording: str = "") -> str:
         parts.append(fig.to_html(include_plotlyjs=True if i == 0 else False, full_html=False))
     parts.append("<h2>How much better</h2>")
     if not r.fits:
-        parts.append("<p>No fitted law: the mechanism named has no held-out fit on this path "
-                     "(a missing mode, a delay: their output-error fits are not built yet; "
-                     "a friction without enough fast samples), or nothing was named.</p>")
+        parts.append("<p>No fitted law: nothing was named, or the mechanism named has no "
+                     "held-out fit here (the null; a friction without a significant reading "
+                     "from the fast samples; too few windows or transfer bins to hold half "
+                     "out).</p>")
     for f in r.fits:
         iv = ", ".join(f"{_esc(k)} {a:.4g} to {b:.4g}" for k, (a, b) in f.intervals.items())
         parts.append(

@@ -342,14 +342,22 @@ def test_residual_autocorrelation_against_an_ar1_process():
     assert np.allclose(acf, phi ** np.arange(1, 11), atol=0.01)
     acf_w, band_w = residual_autocorrelation(w, keep, max_lag=200)
     assert 0.9 <= np.mean(np.abs(acf_w) <= band_w) <= 1.0
-    # two held-out halves of white noise, with a fitted stretch between them that is
-    # all one value: a join across the gap would show it
+    # a fitted stretch of one large value between held-out halves is left out
     e2 = w.copy()
     e2[n // 3: 2 * n // 3] = 50.0
     keep2 = np.ones(n, bool)
     keep2[n // 3: 2 * n // 3] = False
     acf2, band2 = residual_autocorrelation(e2, keep2, max_lag=20)
     assert np.all(np.abs(acf2) < 4 * band2)
+    # held-out spans of 10 samples, each one value, +1 and -1 by turns, 10 fitted samples
+    # apart: within a span the residual is constant (autocorrelation 1 at lags 1-9); a
+    # join across the gaps would pair spans of opposite sign (1 - 2 k / 10 at lag k)
+    idx = np.arange(4000)
+    span = idx // 10
+    keep3 = span % 2 == 0
+    e3 = np.where(keep3, np.where((span // 2) % 2 == 0, 1.0, -1.0), 99.0)
+    acf3, _ = residual_autocorrelation(e3, keep3, max_lag=9)
+    assert np.all(acf3 > 0.95), acf3
 
 
 def test_lco_explain_on_a_lab_record_writes_the_report_with_its_whiteness_plot(tmp_path,

@@ -75,9 +75,10 @@ class Explanation:
         law = free = 0.0
         for w, p in zip(self.evidence.windows, self.predictions):
             g = w.fit.nll_nominal - w.fit.nll
-            if 2 * g >= 6 and math.isfinite(p.nll):
+            if 2 * g >= 6:
                 free += g
-                law += w.fit.nll_nominal - p.nll
+                # a linearisation the model cannot hold (unstable) recovers nothing
+                law += (w.fit.nll_nominal - p.nll) if math.isfinite(p.nll) else 0.0
         return law / free if free > 0 else float("nan")
 
     def to_dict(self) -> dict:

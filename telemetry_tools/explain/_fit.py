@@ -246,8 +246,15 @@ def flight_fitted_model(model: LinearModel, mechanism: str, parameters: Mapping[
             v_s = 0.1 * float(np.median(rates)) if rates else 1e-3
         else:
             v_s = 0.1 * fr.threshold_rate
+            if fr.rate == "surface":
+                notes.append("the friction follows the surface's rate (a hinge bearing), not "
+                             "the joint's: the model's joint carries it on the joint's rate, "
+                             "which differs from it only while the command moves")
         law = JointLaw("friction", {"level": max(float(p["coulomb_moment"]), 0.0),
                                     "smoothing_rate": v_s})
+    elif mechanism == "friction":
+        return None, ("the friction has no level to write (none was read): no fitted model "
+                      "is written",)
     else:
         return None, (f"{mechanism} is not an element of joint {j.name!r} (an output map, a "
                       "delay or a missing mode): no fitted model is written",)
@@ -262,17 +269,22 @@ def flight_fitted_model(model: LinearModel, mechanism: str, parameters: Mapping[
 def fit_friction(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
     """A named friction's fit from the gauge against the rate's sign (``ev.friction``): the
     level with its 95 % interval (1.96 standard errors allowing for serial correlation),
-    the held-out rms of the gauge beyond ``K d`` on the fast samples before (``K d``
-    alone) and after (the level fitted on the other blocks, with the stiffness and viscous
-    terms), and ΔAIC on the fitting blocks. None for another mechanism, without the
-    reading, or with too few fast samples to hold half out."""
+    the held-out rms of the gauge beyond ``K d`` on the fast samples before (the stiffness
+    and viscous terms refitted, no friction) and after (with the level, all fitted on the
+    other blocks), and ΔAIC of the level on the fitting blocks. None for another
+    mechanism, without a significant reading (z < 3, as the naming), or with too few fast
+    samples to hold half out."""
     fr = ev.friction
-    if hyp.mechanism != "friction" or fr is None or not math.isfinite(fr.level_fit_half):
+    # the same gate as the naming's: a reading that is not significant is not the level
+    if hyp.mechanism != "friction" or fr is None or not math.isfinite(fr.level_fit_half) \
+            or not fr.z >= 3:
         return None
     lo, hi = fr.level - 1.96 * fr.level_se, fr.level + 1.96 * fr.level_se
     split = ev.finding("restoring_line", "split")
+    # before: the stiffness and viscous terms refitted with no friction (the gain from
+    # them alone is the null's, not the friction's)
     return MechanismFit("friction", {"coulomb_moment": fr.level},
-                        {"coulomb_moment": (lo, hi)}, fr.misfit_analyst,
+                        {"coulomb_moment": (lo, hi)}, fr.held_out_rms(0.0),
                         fr.held_out_rms(fr.level_fit_half),
                         "held-out rms of the gauge beyond K d (fast samples, filtered)",
                         split.unit if split else "", fr.delta_aic)
@@ -497,9 +509,11 @@ def equivalent_joint(mechanism: str, parameters: Mapping[str, float], d_slow: np
         psi = float(np.mean(1.0 + 3.0 * p["k_cubic_ratio"] * (sigma_d**2 + mu**2)))
     if mechanism in ("friction", "freeplay_with_friction") and "coulomb_moment" in p:
         if sigma_v > 0 and v_s > 0:
+            # E[g'(v)] by Stein's identity, E[v g(v)] / sigma_v^2: a smooth integrand
+            # (g' itself is a spike of width v_s that the quadrature's nodes can miss)
             v = math.sqrt(2.0) * sigma_v * _GH_X
-            slope = p["coulomb_moment"] / v_s / np.cosh(v / v_s) ** 2
-            c_eq = float(np.sum(_GH_W * slope) / math.sqrt(math.pi))
+            vg = v * p["coulomb_moment"] * np.tanh(v / v_s)
+            c_eq = float(np.sum(_GH_W * vg) / math.sqrt(math.pi)) / sigma_v**2
             eta = c_eq * omega_j / stiffness
         else:
             eta = float("nan")

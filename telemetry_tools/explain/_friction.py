@@ -54,9 +54,10 @@ class SlidingFriction:
     fitted beside it (moment per rad/s). ``v_bins``, ``r_bins``: the residual's mean in
     bins of the chosen rate (for the report's plot). The held-out check: the level fitted
     on alternate ``block_s`` blocks (``level_fit_half``), the rms it leaves on the others
-    (:meth:`held_out_rms`), the rms there with the analyst's ``K d`` alone
-    (``misfit_analyst``), and the Akaike criterion of ``K d`` less the fit's on the
-    fitting half (``delta_aic``; samples counted at their effective number).
+    (:meth:`held_out_rms`; at 0 the stiffness and viscous terms alone), the rms there with
+    the analyst's ``K d`` alone (``misfit_analyst``), and the Akaike criterion of those
+    terms alone less the fit's on the fitting half (``delta_aic``, the level's one
+    parameter; samples counted at their effective number).
     """
 
     level: float
@@ -228,17 +229,17 @@ def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffnes
         # the level from the fitting half alone (Frisch-Waugh: on the partialled sign)
         ef, gf = y[fit_m] - Xb[fit_m] @ a, sc[fit_m] - Xb[fit_m] @ b
         level_fit = float(ef @ gf / (gf @ gf)) if gf @ gf > 0 else float("nan")
-        # Akaike on the fitting half against the analyst's K d (no term), its samples
-        # counted as independent ones at the ratio of the i.i.d. to the serial-correlation-
-        # aware variance of the level
-        rss0 = float(y[fit_m] @ y[fit_m])
+        # Akaike of the level on the fitting half (against the stiffness and viscous terms
+        # alone), its samples counted as independent ones at the ratio of the i.i.d. to
+        # the serial-correlation-aware variance of the level
+        rss0 = float(ef @ ef)
         rss1 = float(np.sum((ef - level_fit * gf) ** 2))
         se_iid = math.sqrt(rss1 / max(fit_m.sum() - 3, 1) / float(gf @ gf))
         se_hac = _hac_se(np.column_stack(base + [sc]), y, fit_m,
                          np.concatenate([a - level_fit * b, [level_fit]]),
                          lags=int(math.ceil(rate_hz / (0.5 * band_hz[0]))))
         n_eff = fit_m.sum() * min((se_iid / se_hac) ** 2, 1.0) if se_hac > 0 else 0.0
-        aic = float(n_eff * math.log(rss0 / rss1) - 2 * 3) if rss1 > 0 and n_eff else aic
+        aic = float(n_eff * math.log(rss0 / rss1) - 2) if rss1 > 0 and n_eff else aic
     v = v_j if which == "joint" else v_s
     edges = np.quantile(v[mask], np.linspace(0, 1, 17))
     k = np.clip(np.searchsorted(edges, v[mask], side="right") - 1, 0, 15)

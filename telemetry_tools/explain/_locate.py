@@ -422,6 +422,11 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     # what the position sensor's noise leaves in that rate (subtracted in quadrature from
     # each window's: in quiet flight it can be most of the measured rate)
     rate_noise = rate_noise_rms(d, rate, band, sos_bp) if d is not None else float("nan")
+    if d is not None and not math.isfinite(rate_noise):
+        notes.append(f"the position sensor's noise cannot be read (no noise-only range "
+                     f"between 3 x the band's top, {3 * band[1]:.3g} Hz, and 0.35 of the "
+                     f"rate, {0.35 * rate:.3g} Hz): the windows' rates are not corrected "
+                     "for it and no friction is read from the fast samples")
     rate_noise = rate_noise if math.isfinite(rate_noise) else 0.0
     disp_noise = rate_noise_rms(d, rate, band, sos, derivative=False) if d is not None \
         else float("nan")
@@ -472,7 +477,7 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
         d_in = j.displacement_input if j.displacement_input is not None else 0.0
         surface = d - drive.u @ d_in if np.ndim(d_in) else d
         friction = sliding_friction(d, surface, m, j.stiffness, rate, band)
-        if friction is None:
+        if friction is None and rate_noise > 0:
             notes.append("too few samples move the joint faster than its position sensor's "
                          "noise (an excitation supplies them): a friction's level could only "
                          "be read from the equivalent damping, a lower bound")
