@@ -22,6 +22,7 @@ Pure: arrays in, a :class:`MechanismFit` out.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Mapping
@@ -293,6 +294,7 @@ def fit_friction(ev: Evidence, hyp: Hypothesis) -> MechanismFit | None:
 _OVER = 16  # the fine grid's points per Welch bin
 
 
+@functools.lru_cache(maxsize=4)  # the same kernel for every likelihood evaluation
 def _hann_kernel(n_bins: int = 4) -> np.ndarray:
     """A Hann-windowed segment's power response, on a grid of 1/_OVER bin over +-n_bins
     bins, normalised to sum 1: how a Welch bin sees the frequencies about it (in bin
@@ -302,8 +304,10 @@ def _hann_kernel(n_bins: int = 4) -> np.ndarray:
     W = np.abs(np.fft.fft(w, n * _OVER)) ** 2
     W = np.fft.fftshift(W)
     mid = W.size // 2
-    k = W[mid - n_bins * _OVER: mid + n_bins * _OVER + 1]
-    return k / k.sum()
+    k = W[mid - n_bins * _OVER: mid + n_bins * _OVER + 1] / W[mid - n_bins * _OVER:
+                                                              mid + n_bins * _OVER + 1].sum()
+    k.setflags(write=False)  # shared by the cache
+    return k
 
 
 def _resonance(f: np.ndarray, f_e: float, zeta: float) -> np.ndarray:

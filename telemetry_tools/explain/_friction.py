@@ -173,7 +173,7 @@ def sliding_friction(d: np.ndarray, surface: np.ndarray, m: np.ndarray, stiffnes
     if not 0 < band_hz[0] < band_hz[1] < rate_hz / 2:
         raise ValidationError(f"sliding friction: band {band_hz} Hz must lie within "
                               f"(0, {rate_hz / 2:g}) Hz")
-    if d.size < 16 * min_samples // 8:
+    if d.size < 2 * min_samples:
         return None
     sos_bp = signal.butter(2, band_hz, "bandpass", fs=rate_hz, output="sos")
     # The regression is filtered as a whole (a linear filter keeps a linear-in-parameters

@@ -476,7 +476,12 @@ def locate(model: LinearModel, drive: ModelDrive, config: LocateConfig | None = 
     if d is not None and m is not None:
         d_in = j.displacement_input if j.displacement_input is not None else 0.0
         surface = d - drive.u @ d_in if np.ndim(d_in) else d
-        friction = sliding_friction(d, surface, m, j.stiffness, rate, band)
+        # the rate noise read above for d; the surface's read once more only when the
+        # command enters the joint (else it is the same series)
+        noise = rate_noise if surface is d else max(
+            rate_noise, rate_noise_rms(surface, rate, band, sos_bp))
+        friction = sliding_friction(d, surface, m, j.stiffness, rate, band,
+                                    noise_rms=noise if noise > 0 else None)
         if friction is None and rate_noise > 0:
             notes.append("too few samples move the joint faster than its position sensor's "
                          "noise (an excitation supplies them): a friction's level could only "
